@@ -1,9 +1,4 @@
-"""Not collected by the suite (not test_*.py) until it holds up in a starved guest: it
-passes alone (load ≤ 3), fails when the guest shares the CI machine with the other pytest
-worker (the daemon then applies no frame before canplayer ends). Run it with
-``python tests/e2e/harness.py -- tests/e2e/check_daemon.py``.
-
-``tyrewatch run`` as a process on a real SocketCAN bus, with can-utils as its peers.
+"""``tyrewatch run`` as a process on a real SocketCAN bus, with can-utils as its peers.
 
 Three daemons, each run once by a module fixture and looked at by several tests, since
 a start costs seconds in User-Mode Linux:
