@@ -245,6 +245,12 @@ VDC2 = "00 7D 60 00 80 00 7E 82"
         (frame(0x123, VDC2, is_extended_id=False), "standard_id"),
         (frame(0x18F0090B, "00 7D 60 00 80 00 7E"), "short_dlc"),
         (frame(0x18F0090B, ""), "short_dlc"),
+        # A DLC that disagrees with the data: the shorter of the two is what the frame holds
+        # (found by tests/test_fuzz_frames.py: a DLC of 3 over 8 bytes was decoded).
+        (frame(0x18F0090B, VDC2, dlc=3), "short_dlc"),
+        (frame(0x18F0090B, "00 7D 60", dlc=8), "short_dlc"),
+        (frame(0x18F0090B, VDC2, t=math.nan), "bad_timestamp"),  # (was accepted)
+        (frame(0x18F0090B, VDC2, t=-math.inf), "bad_timestamp"),
         (frame(0x18FEF200, VDC2), "unknown_pgn"),  # PGN 65266, not in the DBC
         (frame(0x19F0090B, VDC2), "unknown_pgn"),  # data page 1: PGN 0x1F009
         (frame(0x18EF10A1, VDC2), "unknown_pgn"),  # proprietary A (PDU1) to 0x10, not 0xFF10
@@ -269,6 +275,22 @@ def test_longer_frames_decode():
     dec = InputDecoder()
     d = dec.decode(frame(0x18F0090B, VDC2 + " 11 22 33 44", is_fd=True))
     assert d is not None and same(d.values["YawRate"], 0.08)
+    d = dec.decode(frame(0x18F0090B, VDC2 + " 11 22", dlc=8))  # 10 bytes behind a DLC of 8
+    assert d is not None and same(d.values["YawRate"], 0.08)
+
+
+def test_a_frame_is_counted_once():
+    """Accepted or rejected, never both (found by tests/test_fuzz_frames.py: a frame whose
+    data was not bytes was counted as decoded, then as malformed when decoding raised)."""
+    dec = InputDecoder()
+    for bad in ("abcdefgh", [0] * 8, None):
+        m = frame(0x18F0090B, VDC2)
+        m.data = bad
+        assert dec.decode(m) is None
+    m = frame(0x18F0090B, VDC2)
+    m.arbitration_id = float(0x18F0090B)  # equal to an accepted identifier, but no int
+    assert dec.decode(frame(0x18F0090B, VDC2)) is not None and dec.decode(m) is None
+    assert dec.decoded == {"VDC2": 1} and dec.counters == {"malformed": 4}
 
 
 def test_any_priority_and_source():

@@ -11,9 +11,9 @@ import sys
 from collections.abc import Sequence
 
 from tyrewatch import __version__
-from tyrewatch.commands import check_config, diag, monitor, replay, report, run, simulate
+from tyrewatch.commands import batch, check_config, diag, monitor, replay, report, run, simulate
 
-COMMANDS = (run, replay, simulate, report, diag, monitor, check_config)
+COMMANDS = (run, replay, simulate, report, diag, monitor, check_config, batch)
 
 
 class UsageError(Exception):

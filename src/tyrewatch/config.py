@@ -12,11 +12,12 @@ N m), as INTERFACE.md section 3 documents them; ``brake_gain`` is N m per kPa.
 Rules (the limits are the constants below; "plausible" means a real tractor,
 semi-trailer and axle, with room to spare):
 
-* syntax: the file must be UTF-8 TOML; a syntax error is reported with line and column.
-* tables: only ``[bus]``, ``[estimator]``, ``[daemon]``, ``[tractor]``, ``[trailer]``
+* syntax: the file must be UTF-8 TOML of at most ``MAX_CONFIG_BYTES``; syntax errors and
+  bytes that are not UTF-8 are reported with line and column (up to ``MAX_FILE_PROBLEMS``).
+* tables: only ``[bus]``, ``[estimator]``, ``[daemon]``, ``[fleet]``, ``[tractor]``, ``[trailer]``
   and ``[[axle]]``; unknown tables and unknown keys are errors (with a suggestion).
-* ``[bus]``, ``[estimator]`` and ``[daemon]`` have defaults (the ``BusConfig``/``EstimatorConfig``
-  defaults); every vehicle key is required.
+* ``[bus]``, ``[estimator]``, ``[daemon]`` and ``[fleet]`` have defaults (the ``BusConfig``,
+  ``EstimatorConfig``, ... defaults); every vehicle key is required.
 * types: floats accept TOML integers and floats, never booleans; integers must be
   TOML integers; NaN and infinity are errors; ``sensor_position`` is 3 numbers.
 * ranges: see ``TRACTOR_LIMITS``, ``TRAILER_LIMITS``, ``AXLE_LIMITS``, ``BUS_*`` and
@@ -40,9 +41,14 @@ semi-trailer and axle, with room to spare):
 from __future__ import annotations
 
 import difflib
+import errno
 import itertools
+import json
 import math
+import os
 import re
+import stat
+import sys
 import tomllib
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, fields
@@ -106,6 +112,8 @@ AXLE_GROUP_TOL = 0.02  # m, mean trailer axle position against cog_to_axle_group
 RATE_HZ = (10.0, 1000.0)
 REALTIME_PRIORITY = (0, 99)  # SCHED_FIFO priorities; 0 = normal scheduling
 SEGMENT_SECONDS = (10.0, 86400.0)
+FLEET_AXLE_LOAD = (1000.0, 30000.0)  # kg: [fleet] legal axle limits and the wear reference axle
+FLEET_OVERLOAD_WINDOW = (0.0, 60.0)  # s; 0 = every cycle's load on its own
 BITRATES = (10000, 20000, 50000, 100000, 125000, 250000, 500000, 800000, 1000000)
 ADDRESS = (0, 253)  # 254 is the null address, 255 the global one
 NAME_IDENTITY = (0, 2**21 - 1)
@@ -138,11 +146,29 @@ class EstimatorConfig:
 class DaemonConfig:
     """How ``tyrewatch run`` treats the computer it runs on (not in INTERFACE.md §3 yet:
     proposed there). ``realtime_priority`` 0 keeps the normal scheduler; 1..99 asks for
-    SCHED_FIFO at that priority. ``cpu_affinity`` empty: any CPU."""
+    SCHED_FIFO at that priority. ``cpu_affinity`` empty: any CPU. ``segment_seconds``:
+    an hour by default, because an MCAP writer keeps each chunk's index in memory until
+    its file closes (≈ 3.6 MB an hour): a daemon up for months needs its files closed."""
 
     realtime_priority: int = 0
     cpu_affinity: tuple[int, ...] = ()
-    segment_seconds: float | None = None
+    segment_seconds: float | None = 3600.0
+
+
+@dataclass(frozen=True)
+class FleetConfig:
+    """The trip figures of ``tyrewatch batch`` (docs/fleet.md; not in INTERFACE.md §3 yet:
+    proposed there). Axle loads in kg, as the law and weighbridge tickets state them: the
+    legal limit of the front, the rear (drive) and each trailer axle, and the reference
+    axle of the fourth-power wear law (18 000 lb, 80 kN). ``overload_window``: the axle
+    load is averaged over this many seconds before it is compared with its limit, since
+    the limits are static loads and every bump exceeds them for a moment."""
+
+    front_axle_limit: float = 10000.0
+    rear_axle_limit: float = 11500.0
+    trailer_axle_limit: float = 8000.0
+    overload_window: float = 1.0
+    wear_reference_load: float = 8165.0
 
 
 @dataclass(frozen=True)
@@ -215,6 +241,7 @@ class Config:
     axles: tuple[AxleConfig, ...]
     source_text: str = field(repr=False)
     daemon: DaemonConfig = DaemonConfig()
+    fleet: FleetConfig = FleetConfig()
     path: Path | None = None
 
     def axle(self, name: str) -> AxleConfig | None:
@@ -410,6 +437,17 @@ class _Table:
         else:
             self.bad.add(name)
 
+    def path(self, name: str, required: bool = True, default: Path | None = None) -> None:
+        """A path inside the state directory (see :func:`confined_path`)."""
+        present, value = self._get(name, default, required)
+        if not present:
+            return
+        try:
+            self.values[name] = confined_path(value)
+        except ValueError as exc:
+            self.problem(name, str(exc))
+            self.bad.add(name)
+
     def ok(self, *names: str) -> bool:
         """All of ``names`` were read and valid (so a cross-check may use them)."""
         return all(n in self.values and n not in self.bad for n in names)
@@ -418,7 +456,17 @@ class _Table:
         for name in self.raw:
             if name not in self.known:
                 hint = difflib.get_close_matches(name, self.known, n=1)
-                self.problem(name, "unknown key" + (f" (did you mean {hint[0]!r}?)" if hint else ""))
+                hint_text = f" (did you mean {hint[0]!r}?)" if hint else ""
+                self.problem(_key_text(name), f"unknown key{hint_text}")
+
+
+_BARE_KEY = re.compile(r"[A-Za-z0-9_-]+")
+
+
+def _key_text(name: str) -> str:
+    """A key from the file as it can be printed: a quoted TOML key may hold anything,
+    terminal escape sequences included, and problems go to a terminal or the journal."""
+    return name if _BARE_KEY.fullmatch(name) else json.dumps(name)
 
 
 def _type_name(value: Any) -> str:
@@ -448,6 +496,10 @@ def _check_number(value: Any, limits: tuple[float, float] | None, unit: str,
                   zero_ok: bool = False) -> str | None:
     if isinstance(value, bool) or not isinstance(value, int | float):
         return f"must be a number, not {_type_name(value)} {_show(value)}"
+    try:
+        value = float(value)  # a TOML integer has any number of digits
+    except OverflowError:
+        return f"{_show(value)} is too large for a number"
     if not math.isfinite(value):
         return f"{_show(value)} is not a finite number"
     if limits is not None:
@@ -495,7 +547,8 @@ def _read_bus(problems: list[Problem], raw: Any) -> _Table:
                 t.values["interface"] = value
     present, value = t._get("channel", d.channel, False)
     if present:
-        name_ok = isinstance(value, str) and value != ""
+        # Printable: the channel is shown in summaries and the journal.
+        name_ok = isinstance(value, str) and value != "" and value.isprintable() and len(value) <= 128
         number_ok = isinstance(value, int) and not isinstance(value, bool) and value >= 0
         if name_ok or number_ok:
             t.values["channel"] = value
@@ -544,6 +597,17 @@ def _read_daemon(problems: list[Problem], raw: Any) -> _Table:
             t.problem("cpu_affinity", f"must be an array of CPU numbers, not {_show(value)}")
             t.bad.add("cpu_affinity")
     t.number("segment_seconds", SEGMENT_SECONDS, "s", required=False, default=d.segment_seconds)
+    t.unknown_keys()
+    return t
+
+
+def _read_fleet(problems: list[Problem], raw: Any) -> _Table:
+    t = _Table(problems, "fleet", raw)
+    d = FleetConfig()
+    for key in ("front_axle_limit", "rear_axle_limit", "trailer_axle_limit", "wear_reference_load"):
+        t.number(key, FLEET_AXLE_LOAD, "kg", required=False, default=getattr(d, key))
+    t.number("overload_window", FLEET_OVERLOAD_WINDOW, "s", required=False, default=d.overload_window,
+             zero_ok=True)
     t.unknown_keys()
     return t
 
@@ -632,6 +696,10 @@ def _read_axles(problems: list[Problem], raw: Any) -> list[_Table]:
         return []
     if not isinstance(raw, list):
         problems.append(Problem("axle", f"must be an array of tables ([[axle]]), not {_type_name(raw)}"))
+        return []
+    if not raw:  # `axle = []`: no table to find the axle set's problems in, so say it here
+        problems.append(Problem("axle", "empty: one [[axle]] table per axle is required "
+                                "(front, rear, trailer1 and optionally trailer2, trailer3)"))
         return []
     tables = []
     for i, item in enumerate(raw, start=1):
@@ -754,7 +822,7 @@ def _check_masses_and_loads(problems: list[Problem], axles: list[_Table], tracto
                       "check the unit's CoG, hitch and axle distances")
 
 
-_TOP = ("bus", "estimator", "daemon", "tractor", "trailer", "axle")
+_TOP = ("bus", "estimator", "daemon", "fleet", "tractor", "trailer", "axle")
 
 
 def _validate(data: dict[str, Any]) -> tuple[list[Problem], Callable[[], tuple]]:
@@ -764,10 +832,11 @@ def _validate(data: dict[str, Any]) -> tuple[list[Problem], Callable[[], tuple]]
             hint = difflib.get_close_matches(name, _TOP, n=1)
             kind = "table" if isinstance(data[name], dict | list) else "key"
             hint_text = f" (did you mean {hint[0]!r}?)" if hint else ""
-            problems.append(Problem(name, f"unknown {kind}{hint_text}"))
+            problems.append(Problem(_key_text(name), f"unknown {kind}{hint_text}"))
     bus = _read_bus(problems, data.get("bus", {}))
     estimator = _read_estimator(problems, data.get("estimator", {}))
     daemon = _read_daemon(problems, data.get("daemon", {}))
+    fleet = _read_fleet(problems, data.get("fleet", {}))
     missing_unit = []
     for unit in ("tractor", "trailer"):
         if unit not in data:
@@ -789,7 +858,8 @@ def _validate(data: dict[str, Any]) -> tuple[list[Problem], Callable[[], tuple]]
     def build() -> tuple:
         return (BusConfig(**bus.values), EstimatorConfig(**estimator.values),
                 TractorConfig(**tractor.values), TrailerConfig(**trailer.values),
-                tuple(AxleConfig(**t.values) for t in axles), DaemonConfig(**daemon.values))
+                tuple(AxleConfig(**t.values) for t in axles), DaemonConfig(**daemon.values),
+                FleetConfig(**fleet.values))
 
     return problems, build
 
@@ -797,39 +867,156 @@ def _validate(data: dict[str, Any]) -> tuple[list[Problem], Callable[[], tuple]]
 _POSITION = re.compile(r"\(at line (\d+), column (\d+)\)$")
 
 
+# ------------------------------------------------------------------------------ paths
+
+DEFAULT_STATE_DIRECTORY = Path("/var/lib/tyrewatch")
+
+
+def state_directory() -> Path:
+    """Where the daemon keeps its files: systemd's ``StateDirectory=`` (``$STATE_DIRECTORY``,
+    the first of a colon-separated list), else ``DEFAULT_STATE_DIRECTORY``."""
+    first = os.environ.get("STATE_DIRECTORY", "").split(":")[0]
+    return Path(first) if first else DEFAULT_STATE_DIRECTORY
+
+
+def confined_path(value: Any, state_dir: Path | None = None) -> Path:
+    """A path from the config as a path inside the state directory, or ValueError saying
+    why it is not one: not a non-empty string, a NUL, a ``..`` part, an absolute path
+    elsewhere, or a symbolic link (at any level) that leads out. Relative paths are
+    relative to the state directory. No config key holds a path yet (INTERFACE.md
+    section 3); one that does reads it through ``_Table.path``, which uses this, so that a
+    config can never point the daemon's writes at a file outside its own directory."""
+    base = (state_dir if state_dir is not None else state_directory()).resolve()
+    if not isinstance(value, str) or not value or "\0" in value:
+        raise ValueError(f"must be a path inside the state directory {base}, not {_show(value)}")
+    path = Path(value)
+    if ".." in path.parts:
+        raise ValueError(f"{value!r}: '..' is not allowed (paths stay inside {base})")
+    full = path if path.is_absolute() else base / path
+    if not full.is_relative_to(base):
+        raise ValueError(f"{value!r} is outside the state directory {base}")
+    # resolve() follows every symbolic link on the way, existing or not yet created.
+    if not full.resolve().is_relative_to(base):
+        raise ValueError(f"{value!r} leads outside the state directory {base} through a symbolic link")
+    return full.resolve()
+
+
+MAX_CONFIG_BYTES = 1 << 20  # a config is a few kB: a larger file is something else (or a device)
+MAX_FILE_PROBLEMS = 10  # syntax errors, bytes that are not UTF-8: listed up to this many
+
+
+def _parse_toml(text: str) -> tuple[dict[str, Any] | None, list[Problem]]:
+    """The TOML document, or None and its syntax errors. tomllib stops at the first: the
+    line is then blanked (a table header replaced by a table of its own, so the keys
+    under it do not land in the table above) and parsing goes on while the errors move
+    down the file; an error at or before the last one is that one's consequence."""
+    lines = text.split("\n")
+    problems: list[Problem] = []
+    last = 0
+    while True:
+        try:
+            data = tomllib.loads("\n".join(lines))
+        except tomllib.TOMLDecodeError as exc:
+            message = str(exc)
+            m = _POSITION.search(message)
+            if m is None:
+                problems.append(Problem("", f"TOML syntax error: {message}"))
+                return None, problems
+            line = int(m[1])
+            if line <= last:
+                return None, problems
+            problems.append(Problem("", f"TOML syntax error at line {m[1]}, column {m[2]}: "
+                                        f"{message[:m.start()].strip()}"))
+            if len(problems) >= MAX_FILE_PROBLEMS or line > len(lines):
+                return None, problems
+            last = line
+            lines[line - 1] = f"[syntax-error-{line}]" if lines[line - 1].lstrip().startswith("[") else ""
+            continue
+        except RecursionError:
+            problems.append(Problem("", "arrays or inline tables nested too deeply"))
+            return None, problems
+        except ValueError:  # an integer of more digits than Python converts (4300)
+            problems.append(Problem("", f"an integer of more than {sys.get_int_max_str_digits()} digits"))
+            return None, problems
+        return (None if problems else data), problems
+
+
 def parse_config(text: str, path: Path | str | None = None) -> Config:
     """Validate config ``text`` (the contents of a file at ``path``, if any)."""
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        message = str(exc)
-        m = _POSITION.search(message)
-        if m:
-            message = f"TOML syntax error at line {m[1]}, column {m[2]}: {message[:m.start()].strip()}"
-        else:
-            message = f"TOML syntax error: {message}"
-        raise ConfigError([Problem("", message)], path) from None
-    problems, build = _validate(data)
+    return _parse(text, path, [])
+
+
+def _parse(text: str, path: Path | str | None, problems: list[Problem]) -> Config:
+    """As parse_config, with the problems reading the file already found."""
+    data, syntax = _parse_toml(text)
+    problems = problems + syntax
+    if data is None:
+        raise ConfigError(problems, path)
+    found, build = _validate(data)
+    problems += found
     if problems:
         raise ConfigError(problems, path)
-    bus, estimator, tractor, trailer, axles, daemon = build()
+    bus, estimator, tractor, trailer, axles, daemon, fleet = build()
     return Config(bus=bus, estimator=estimator, tractor=tractor, trailer=trailer, axles=axles,
-                  daemon=daemon, source_text=text, path=Path(path) if path is not None else None)
+                  daemon=daemon, fleet=fleet, source_text=text, path=Path(path) if path is not None else None)
 
 
 def load_config(path: Path | str) -> Config:
     """Read and validate the config file at ``path``.
 
-    Raises :class:`ConfigError` with every problem found; a file that is not UTF-8 and a
-    TOML syntax error are each one problem with key "". A missing or unreadable file
-    raises :class:`ConfigFileError` (a ``ConfigError``) with one problem.
+    Raises :class:`ConfigError` with every problem found; bytes that are not UTF-8 and
+    TOML syntax errors are problems with key "" (after a syntax error only further syntax
+    errors are looked for). A missing, unreadable or oversized (``MAX_CONFIG_BYTES``) file
+    raises :class:`ConfigFileError` (a ``ConfigError``) with one problem. The file is only
+    ever opened read-only.
     """
     try:
-        raw = Path(path).read_bytes()
+        raw = _read_file(Path(path))
     except OSError as exc:
         raise ConfigFileError([Problem("", f"cannot read: {exc.strerror or exc}")], path) from None
+    if len(raw) > MAX_CONFIG_BYTES:
+        raise ConfigFileError([Problem("", f"larger than {MAX_CONFIG_BYTES // 1024} KiB: not a config file")],
+                              path)
     try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise ConfigError([Problem("", f"not UTF-8 text (byte {exc.start})")], path) from None
-    return parse_config(text, path)
+        text, problems = raw.decode("utf-8"), []
+    except UnicodeDecodeError:
+        # Every other problem too: the bad bytes are most often in a comment.
+        text, problems = raw.decode("utf-8", errors="replace"), _encoding_problems(raw)
+    return _parse(text, path, problems)
+
+
+def _read_file(path: Path) -> bytes:
+    """At most MAX_CONFIG_BYTES + 1 bytes of ``path``, opened read-only. Not blocking on
+    open: a FIFO with no writer reads as empty instead of holding the start for ever."""
+    fd = os.open(path, os.O_RDONLY | os.O_CLOEXEC | os.O_NOCTTY | os.O_NONBLOCK)
+    try:
+        if stat.S_ISDIR(os.fstat(fd).st_mode):
+            raise IsADirectoryError(errno.EISDIR, os.strerror(errno.EISDIR), str(path))
+        os.set_blocking(fd, True)
+        chunks: list[bytes] = []
+        n = 0
+        while n <= MAX_CONFIG_BYTES and (chunk := os.read(fd, 1 << 16)):
+            chunks.append(chunk)
+            n += len(chunk)
+        return b"".join(chunks)
+    finally:
+        os.close(fd)
+
+
+def _encoding_problems(raw: bytes) -> list[Problem]:
+    problems: list[Problem] = []
+    pos = 0
+    while True:
+        try:
+            raw[pos:].decode("utf-8")
+            return problems
+        except UnicodeDecodeError as exc:
+            at = pos + exc.start
+            if len(problems) == MAX_FILE_PROBLEMS:
+                problems.append(Problem("", "more bytes that are not UTF-8 after these"))
+                return problems
+            line = raw.count(b"\n", 0, at) + 1
+            column = at - (raw.rfind(b"\n", 0, at) + 1) + 1
+            problems.append(Problem("", f"not UTF-8 text: byte 0x{raw[at]:02X} at line {line}, "
+                                        f"column {column}"))
+            pos = pos + exc.end

@@ -17,6 +17,16 @@ costs only its own frames. A gzip stream is read as far as it decompresses; defl
 notices damage only at the end of the stream (its CRC), so lines decompressed from a
 damaged stream that still look like frames are read as frames.
 
+Bounded whatever the damage: a line longer than ``MAX_LINE`` is skipped without being
+held, gzip output comes in pieces, a BLF object or container claiming more than
+``MAX_OBJECT`` bytes is damage (and one of size 0, on which python-can's reader would
+loop for ever), MCAP records are bounded in tyrewatch.mcaplog. A file that is plainly
+another kind (a PNG, a BLF named .log, a candump log named .asc) is refused at
+``open_log`` with what it is. Frames no bus can carry (identifier, DLC or timestamp out
+of range) and short runs of frames whose timestamps jump away and back (``JUMP_S``,
+``RUN_FRAMES``: a flipped digit would make a replay step through years) are skipped
+and counted in ``stats.rejected``.
+
 Timestamps come out as the float nearest to the recorded microsecond, whatever the
 format, so the same frames give the estimator bit-identical inputs.
 
@@ -30,8 +40,8 @@ millisecond comes back shifted by under 1 ms, and another zone shifts it by whol
 from __future__ import annotations
 
 import io
-import math
 import re
+import struct
 import zlib
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
@@ -45,6 +55,19 @@ from can.io.asc import ASC_MESSAGE_REGEX
 FORMATS = {".log": "candump", ".asc": "asc", ".blf": "blf", ".mcap": "mcap"}
 MAX_LISTED = 5  # damaged places named one by one in the problems; the rest are counted
 CHUNK = 1 << 16
+# Memory bounds against damage that would make a reader buffer the whole file (or more):
+# no text log line comes near 4 KiB (a CAN FD candump line is under 160 bytes), and a
+# BLF log container holds 128 KiB (python-can) or less (Vector) uncompressed.
+MAX_LINE = 1 << 12
+MAX_OBJECT = 1 << 24
+INFLATE_OUT = 1 << 18  # bytes of decompressed output per step: a gzip bomb stays bounded
+# Frames whose timestamp is damaged: outside [0, MAX_TIME) s (2^33 s is the year 2242), or a
+# short run of frames (fewer than RUN_FRAMES) that jumps more than JUMP_S away from the
+# frames on both sides of it. A flipped digit of a candump timestamp or bit of a BLF offset
+# would otherwise make the replay step its 10 ms grid through years.
+MAX_TIME = float(1 << 33)
+JUMP_S = 60.0
+RUN_FRAMES = 16
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 GZIP_MAGIC = b"\x1f\x8b"
 
@@ -65,9 +88,13 @@ class LogStats:
     skipped_bytes: int = 0
     truncated: bool = False
     problems: list[str] = field(default_factory=list)
+    #: frames the format's parser read that cannot be real (identifier, DLC or timestamp
+    #: out of range, a timestamp jump out and back): skipped, not in ``frames``
+    rejected: int = 0
 
     def clean(self) -> bool:
-        return not (self.damaged or self.skipped_bytes or self.truncated or self.problems)
+        return not (self.damaged or self.skipped_bytes or self.truncated or self.problems
+                    or self.rejected)
 
     def describe(self, unit: str = "line") -> str:
         """One line: what was skipped, or that nothing was."""
@@ -78,6 +105,8 @@ class LogStats:
             parts.append(f"{self.damaged} damaged {unit}{'s' if self.damaged != 1 else ''}")
         if self.skipped_bytes:
             parts.append(f"{self.skipped_bytes} bytes skipped")
+        if self.rejected:
+            parts.append(f"{self.rejected} implausible frame{'s' if self.rejected != 1 else ''} skipped")
         if self.truncated:
             parts.append("the file is cut short")
         return "; ".join(parts) if parts else f"{len(self.problems)} problems"
@@ -107,7 +136,9 @@ class _Damage:
 class _Inflate(io.RawIOBase):
     """The content of a gzip file as far as it can be decompressed: a cut or damaged
     stream ends the content (noted in ``stats``) instead of raising, and data that was
-    decompressed before the damage is kept — ``gzip.open`` would drop the last block."""
+    decompressed before the damage is kept — ``gzip.open`` would drop the last block.
+    Output comes in pieces of at most ``INFLATE_OUT`` bytes, however well the input
+    compresses (a file of zeros deflates 1000:1)."""
 
     def __init__(self, raw: IO[bytes], size: int, stats: LogStats) -> None:
         self._raw = raw
@@ -117,6 +148,8 @@ class _Inflate(io.RawIOBase):
         self._buf = b""
         self._off = 0
         self._done = False
+        self._pending = b""  # compressed input not consumed yet (the output was bounded)
+        self._full = False  # the last step stopped at its output bound: more may be inside
 
     def readable(self) -> bool:
         return True
@@ -132,28 +165,33 @@ class _Inflate(io.RawIOBase):
         return n
 
     def _more(self) -> bytes:
-        at = self._raw.tell()
-        chunk = self._raw.read(CHUNK)
-        if not chunk:
-            self._done = True
-            if not self._z.eof:
-                self._stats.truncated = True
-                self._stats.problems.append("the gzip stream is cut short")
-            return b""
-        out = []
-        try:
-            while chunk:
+        while True:
+            if self._pending or self._full:
+                chunk, self._pending = self._pending, b""
+            else:
+                chunk = self._raw.read(CHUNK)
+                if not chunk:
+                    self._done = True
+                    if not self._z.eof:
+                        self._stats.truncated = True
+                        self._stats.problems.append("the gzip stream is cut short")
+                    return b""
+            at = self._raw.tell() - len(chunk)
+            try:
                 if self._z.eof:  # a file may hold several gzip members, one after the other
                     self._z = zlib.decompressobj(wbits=31)
-                out.append(self._z.decompress(chunk))
-                chunk = self._z.unused_data if self._z.eof else b""
-        except zlib.error as exc:
-            self._done = True
-            lost = self._size - at
-            self._stats.skipped_bytes += lost
-            self._stats.problems.append(f"gzip data damaged near byte {at} ({exc}): "
-                                        f"the last {lost} bytes of the file skipped")
-        return b"".join(out)
+                out = self._z.decompress(chunk, INFLATE_OUT)
+            except zlib.error as exc:
+                self._done = True
+                lost = max(self._size - at, 0)
+                self._stats.skipped_bytes += lost
+                self._stats.problems.append(f"gzip data damaged near byte {at} ({exc}): "
+                                            f"the last {lost} bytes of the file skipped")
+                return b""
+            self._pending = self._z.unused_data if self._z.eof else self._z.unconsumed_tail
+            self._full = len(out) >= INFLATE_OUT
+            if out:
+                return out
 
 
 class LogSource(Iterable[can.Message]):
@@ -196,19 +234,94 @@ class LogSource(Iterable[can.Message]):
             else:
                 frames = _text_frames(content, self.format, stats, damage)
             try:
-                for msg in frames:
-                    ts = msg.timestamp
-                    if math.isfinite(ts):
-                        # The microsecond as candump writes it: ns / 1e9 (MCAP) or a BLF offset
-                        # plus its start differ from it in the last bits, and the estimator
-                        # integrates timestamps, so the same frames must carry the same floats.
-                        # int / int is correctly rounded, as is Python's parsing of "%.6f".
-                        msg.timestamp = round(ts * 1e6) / 1_000_000
-                    yield msg
+                yield from _plausible(frames, stats)
             finally:
                 frames.close()
                 damage.finish()
                 self._raw = None
+
+
+def _implausible(msg: can.Message) -> str | None:
+    """Why ``msg`` cannot be a frame of a real bus, or None. python-can's parsers take
+    an identifier or DLC of any size from a damaged line or object."""
+    ts = msg.timestamp
+    if not (isinstance(ts, float | int) and 0.0 <= ts < MAX_TIME):
+        return f"timestamp {ts!r} out of range"
+    if msg.is_error_frame:
+        return None
+    limit = 0x1FFFFFFF if msg.is_extended_id else 0x7FF
+    if not 0 <= msg.arbitration_id <= limit:
+        return f"identifier 0x{msg.arbitration_id:X} out of range"
+    n = len(msg.data)
+    if msg.is_fd:
+        if n > 64 or msg.dlc > 64:
+            return f"{max(n, msg.dlc)} data bytes in a CAN FD frame"
+    elif msg.dlc > 8 or n > 8:
+        return f"DLC {max(n, msg.dlc)} in a classic CAN frame"
+    return None
+
+
+def _plausible(frames: Iterator[can.Message], stats: LogStats) -> Iterator[can.Message]:
+    """``frames`` without the ones that cannot be real, timestamps on the microsecond.
+
+    A run is a sequence of frames each within ``JUMP_S`` of the one before. A run of
+    fewer than ``RUN_FRAMES`` frames with a jump on both sides (the start and the end of
+    the file count as jumps) is damage: a flipped digit of one timestamp makes such a
+    run of one frame, and replay would step its 10 ms grid through the gap. So frames
+    are held back until their run has ``RUN_FRAMES`` frames; a file with no run that long
+    is passed on whole, as there is nothing to judge it by.
+    """
+    rejected: dict[str, int] = {}
+
+    def reject(reason: str, n: int = 1) -> None:
+        stats.rejected += n
+        stats.frames -= n
+        rejected[reason] = rejected.get(reason, 0) + n
+
+    last: float | None = None  # timestamp of the last frame passed on
+    held: list[can.Message] = []  # the current run, while it is shorter than RUN_FRAMES
+    early: list[can.Message] = []  # short runs before the first long one (bounded)
+    jumped = f"a run of fewer than {RUN_FRAMES} frames more than {JUMP_S:g} s away from the frames " \
+             "before and after it (damaged timestamps)"
+    try:
+        for msg in frames:
+            reason = _implausible(msg)
+            if reason is not None:
+                reject(reason)
+                continue
+            # The microsecond as candump writes it: ns / 1e9 (MCAP) or a BLF offset plus
+            # its start differ from it in the last bits, and the estimator integrates
+            # timestamps, so the same frames must carry the same floats. int / int is
+            # correctly rounded, as is Python's parsing of "%.6f".
+            ts = msg.timestamp = round(msg.timestamp * 1e6) / 1_000_000
+            if not held:
+                if last is not None and abs(ts - last) <= JUMP_S:
+                    last = ts
+                    yield msg
+                else:
+                    held.append(msg)
+                continue
+            if abs(ts - held[-1].timestamp) > JUMP_S:  # the held run ends short
+                if last is None and len(early) + len(held) <= RUN_FRAMES * RUN_FRAMES:
+                    early += held
+                else:
+                    reject(jumped, len(held))
+                held = [msg]
+                continue
+            held.append(msg)
+            if len(held) >= RUN_FRAMES:
+                if early:
+                    reject(jumped, len(early))
+                    early = []
+                yield from held
+                last, held = held[-1].timestamp, []
+        if last is None:
+            yield from early + held  # no long run anywhere
+        elif held:
+            reject(jumped, len(held))
+    finally:
+        for reason, n in rejected.items():
+            stats.problems.append(f"{n} frame{'s' if n != 1 else ''} skipped: {reason}")
 
 
 def open_log(path: Path) -> LogSource:
@@ -237,12 +350,30 @@ def open_log(path: Path) -> LogSource:
         raise LogError(f"{path}: empty file")
     if compressed:
         if not head.startswith(GZIP_MAGIC):
-            raise LogError(f"{path}: not gzip data")
+            raise LogError(f"{path}: not gzip data{_is_other(head)}")
         head = _inflate_head(head)
         if not head:
             raise LogError(f"{path}: no data inside the gzip file")
     _check_head(path, fmt, head)
     return LogSource(path, fmt, compressed, size)
+
+
+# Files a log is often confused with, by their first bytes: (magic, what it is, its suffix).
+_MAGICS = ((MCAP_MAGIC, "an MCAP file", ".mcap"), (b"LOGG", "a BLF file", ".blf"),
+           (GZIP_MAGIC, "gzip data", ".gz"), (b"\x89PNG\r\n\x1a\n", "a PNG image", None),
+           (b"%PDF", "a PDF document", None), (b"PK\x03\x04", "a ZIP archive", None),
+           (b"\x7fELF", "an ELF executable", None), (b"\x28\xb5\x2f\xfd", "zstd data", None))
+_CANDUMP_LINE = re.compile(rb"^\s*\(\d+\.\d+\)\s+\S+\s+[0-9A-Fa-f]+#", re.MULTILINE)
+_ASC_LINE = re.compile(rb"^\s*(date\s|base\s+(hex|dec)|begin\s+triggerblock|\d+\.\d+\s+(\d+|CANFD)\s)",
+                       re.IGNORECASE | re.MULTILINE)
+
+
+def _is_other(head: bytes, expected: str | None = None) -> str:
+    """": it is X" when ``head`` is plainly some other kind of file than ``expected``."""
+    for magic, what, suffix in _MAGICS:
+        if head.startswith(magic) and (suffix is None or suffix != expected):
+            return f": it is {what}" + (f" (a {suffix} file)" if suffix else "")
+    return ""
 
 
 def _inflate_head(head: bytes) -> bytes:
@@ -256,13 +387,21 @@ def _check_head(path: Path, fmt: str, head: bytes) -> None:
     """The first bytes look like ``fmt``: catches a file given the wrong suffix."""
     if fmt == "blf":
         if head[:4] != b"LOGG":
-            raise LogError(f"{path}: not a BLF file (no LOGG signature)")
+            raise LogError(f"{path}: not a BLF file (no LOGG signature){_is_other(head, '.blf')}")
         if len(head) < blf.FILE_HEADER_STRUCT.size:
             raise LogError(f"{path}: too short for a BLF file header ({len(head)} bytes)")
-    elif fmt == "mcap":
-        if not head.startswith(MCAP_MAGIC):
-            raise LogError(f"{path}: not an MCAP file")
-    elif fmt == "asc":
+    elif fmt == "mcap" and not head.startswith(MCAP_MAGIC):
+        raise LogError(f"{path}: not an MCAP file{_is_other(head, '.mcap')}")
+    other = _is_other(head)
+    if fmt in ("candump", "asc") and other:
+        raise LogError(f"{path}: not a{'n ASC' if fmt == 'asc' else ' candump -L'} log{other}")
+    # A text log of the other kind: refused only when not one line of its own kind is there,
+    # so that a damaged log is still read as far as it goes.
+    if fmt == "candump" and not _CANDUMP_LINE.search(head) and _ASC_LINE.search(head):
+        raise LogError(f"{path}: not a candump -L log: it is a Vector ASC log (a .asc file)")
+    if fmt == "asc" and not _ASC_LINE.search(head) and _CANDUMP_LINE.search(head):
+        raise LogError(f"{path}: not an ASC log: it is a candump -L log (a .log file)")
+    if fmt == "asc":
         text = head.decode("latin-1")
         m = re.search(r"^\s*base\s+\w+\s+timestamps\s+relative", text, re.IGNORECASE | re.MULTILINE)
         if m is not None:
@@ -286,9 +425,19 @@ class _Lines:
         self.lineno = 0
 
     def __iter__(self) -> Iterator[str]:
-        for raw in self._content:
+        read = self._content.readline
+        while raw := read(MAX_LINE):
             self.lineno += 1
             complete = raw.endswith(b"\n")
+            if not complete and len(raw) == MAX_LINE:
+                # No log line is this long: skip to its end without holding it.
+                n = len(raw)
+                while (raw := read(CHUNK)) and not raw.endswith(b"\n"):
+                    n += len(raw)
+                self._damage.add(f"line {self.lineno}", f"longer than {MAX_LINE} bytes", n + len(raw))
+                if not raw:
+                    self._damage.stats.truncated = True
+                continue
             try:
                 line = raw.decode("utf-8")
             except UnicodeDecodeError:
@@ -302,7 +451,10 @@ class _Lines:
 
     def drain(self) -> int:
         """Bytes of the lines not read yet."""
-        return sum(len(raw) for raw in self._content)
+        n = 0
+        while chunk := self._content.read(CHUNK):
+            n += len(chunk)
+        return n
 
     def close(self) -> None:
         """python-can closes its file when done; the content belongs to the source."""
@@ -543,8 +695,9 @@ def _containers(body: _Body, stats: LogStats, damage: _Damage) -> Iterator[_Cont
             stats.problems.append(f"byte {start}: the file ends inside an object header")
             return
         signature, _, _, size, kind = _BASE.unpack(head)
-        if signature != b"LOBJ" or size < _BASE.size:
-            problem = "no object signature"
+        if signature != b"LOBJ" or not _BASE.size <= size <= MAX_OBJECT:
+            # A damaged size is not read through: it could hold the rest of the file.
+            problem = "no object signature" if signature != b"LOBJ" else f"object size {size}"
             body.push_back(head[1:])
         else:
             data = body.read(size - _BASE.size)
@@ -604,10 +757,57 @@ def _unpack_container(data: bytes) -> tuple[bytes, str | None]:
     if method != blf.ZLIB_DEFLATE:
         return b"", f"unknown compression method {method}"
     try:
-        # decompressobj, not zlib.decompress: a cut container still gives what precedes the cut.
-        return zlib.decompressobj().decompress(payload), None
+        # decompressobj, not zlib.decompress: a cut container still gives what precedes the
+        # cut. Bounded: deflate expands up to 1032:1, and a damaged container is no guide.
+        z = zlib.decompressobj()
+        out = z.decompress(payload, MAX_OBJECT)
     except zlib.error as exc:
         return b"", f"zlib: {exc}"
+    if z.unconsumed_tail:
+        return b"", f"more than {MAX_OBJECT} bytes uncompressed"
+    return out, None
+
+
+class _BlfDamageError(Exception):
+    """An object python-can would loop on or buffer without end."""
+
+
+class _ObjectWalk:
+    """Follows the objects of one unbroken stream of containers as python-can's BLFReader
+    walks them (it joins what is left of a container to the next), to stop the damage
+    it cannot survive: an object of size 0 makes it parse the same place for ever, and
+    a huge size makes it join every later container into one buffer."""
+
+    def __init__(self) -> None:
+        self.rest = b""  # bytes from the next object's search position, when few
+        self.skip = 0  # bytes of an object that goes on past the data fed so far
+        self.lost = False  # python-can will stop at the first object: nothing to follow
+
+    def feed(self, data: bytes) -> None:
+        if self.lost:
+            return
+        if self.skip:
+            if self.skip >= len(data):
+                self.skip -= len(data)
+                return
+            data, self.skip = data[self.skip:], 0
+        buf, pos = self.rest + data, 0
+        while True:
+            # python-can looks for the signature within 8 bytes (the padding) of the end
+            # of the last object, and fails (with an exception, not a loop) if it is not there.
+            at = buf.find(b"LOBJ", pos, pos + 8)
+            if at < 0 or at + _BASE.size > len(buf):
+                if pos + 8 + _BASE.size <= len(buf):
+                    self.lost = True
+                self.rest = buf[pos:]
+                return
+            size = _BASE.unpack_from(buf, at)[3]
+            if size == 0 or size > MAX_OBJECT:
+                raise _BlfDamageError(f"an object of size {size}")
+            if at + size > len(buf):
+                self.skip, self.rest = at + size - len(buf), b""
+                return
+            pos = at + size
 
 
 class _Uncompressed:
@@ -618,6 +818,7 @@ class _Uncompressed:
         self._buf = header
         self._pos = 0
         self._containers = containers
+        self._walk = _ObjectWalk()
         self.current: _Container | None = None
 
     def read(self, n: int = -1) -> bytes:
@@ -627,7 +828,9 @@ class _Uncompressed:
                 c = next(self._containers, None)
                 if c is None:
                     break
-                self.current, self._buf, self._pos = c, _wrap(c.data), 0
+                self.current = c
+                self._walk.feed(c.data)  # before python-can parses it: it may not come back
+                self._buf, self._pos = _wrap(c.data), 0
             take = self._buf[self._pos:] if n < 0 else self._buf[self._pos:self._pos + n]
             self._pos += len(take)
             n = n - len(take) if n > 0 else n
@@ -662,7 +865,14 @@ def _segment(first: _Container, containers: Iterator[_Container],
 def _blf_frames(content: IO[bytes], stats: LogStats, damage: _Damage) -> Iterator[can.Message]:
     fixed = content.read(blf.FILE_HEADER_STRUCT.size)
     fields = blf.FILE_HEADER_STRUCT.unpack(fixed)
-    header = fixed + content.read(max(fields[1] - blf.FILE_HEADER_STRUCT.size, 0))
+    size = fields[1]
+    if not blf.FILE_HEADER_STRUCT.size <= size <= CHUNK:
+        # A damaged header size would swallow the containers after it: take the usual one,
+        # and tell python-can (which reads the header size again) the same.
+        stats.problems.append(f"header size {size} is damaged: read as {blf.FILE_HEADER_SIZE}")
+        size = blf.FILE_HEADER_SIZE
+        fixed = fixed[:4] + struct.pack("<L", size) + fixed[8:]
+    header = fixed + content.read(size - blf.FILE_HEADER_STRUCT.size)
     containers = _containers(_Body(content, len(header)), stats, damage)
     first = next(containers, None)
     while first is not None:
@@ -675,7 +885,8 @@ def _blf_frames(content: IO[bytes], stats: LogStats, damage: _Damage) -> Iterato
                 yield msg
         except Exception as exc:  # a bad object inside a good container; never raise
             at = stream.current.offset if stream.current is not None else len(header)
-            damage.add(f"byte {at}", f"damaged object in a log container ({type(exc).__name__}): "
+            what = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
+            damage.add(f"byte {at}", f"damaged object in a log container ({what}): "
                                      "the rest of the container skipped", 0)
             nxt = following[0] if following else next(segment, None)
             first = None if nxt is None else _Container(nxt.offset, nxt.data, True)

@@ -28,6 +28,7 @@ import json
 import logging
 import math
 import os
+import stat
 import struct
 import zlib
 from collections.abc import Callable, Collection, Iterator, Mapping
@@ -282,8 +283,29 @@ def _message_index(channel: int, entries: list[int]) -> bytes:
     return struct.pack(f"<BQHI{n}Q", Opcode.MESSAGE_INDEX, 6 + 8 * n, channel, 8 * n, *entries)
 
 
+#: The widest mode of a file tyrewatch writes: owner read/write, group read. Logs hold the
+#: config and every frame of the truck's bus, not for every user of the machine.
+FILE_MODE = 0o640
+
+
+def create_private(path: Path) -> IO[bytes]:
+    """``path`` opened for writing (created, or emptied) with mode ``FILE_MODE`` or
+    stricter, whatever the umask: a file that already existed with a wider mode is
+    narrowed, one the umask made stricter stays so. Binary, buffered."""
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_CLOEXEC, FILE_MODE)
+    try:
+        st = os.fstat(fd)
+        # Only a regular file: chmod of /dev/stdout would change the terminal's mode.
+        if stat.S_ISREG(st.st_mode) and st.st_mode & 0o777 & ~FILE_MODE:
+            os.fchmod(fd, st.st_mode & FILE_MODE)
+        return os.fdopen(fd, "wb")
+    except BaseException:
+        os.close(fd)
+        raise
+
+
 def _open_for_writing(path: Path) -> IO[bytes]:
-    return path.open("wb")
+    return create_private(path)
 
 
 class EstimateLog:
@@ -686,7 +708,9 @@ class ReadStats:
 
 
 _MAX_PROBLEMS = 20
-_MAX_RECORD = 1 << 28  # no tyrewatch record comes near; a larger length is damage
+# A larger record length is damage. It bounds what one record costs in memory (the record,
+# its copy and its decompressed chunk): 16 times the largest chunk tyrewatch writes.
+_MAX_RECORD = 1 << 24
 _BLOCK = 1 << 20
 _KNOWN_OPCODES = frozenset(int(o) for o in Opcode)
 # A chunk record's compression string sits 37 bytes after its start; the length-prefixed
@@ -811,16 +835,62 @@ def iter_messages(source: Path | IO[bytes], topics: Collection[str] | None = Non
     wanted = None if topics is None else frozenset((topics,) if isinstance(topics, str) else topics)
     stream, gz, owned = _open_source(source)
     try:
-        yield from _iter(_Source(stream, gz), wanted, stats)
+        channels = {} if gz else _summary_channels(stream, wanted)
+        yield from _iter(_Source(stream, gz), wanted, stats, channels)
     finally:
         if owned:
             stream.close()
 
 
-def _iter(src: _Source, topics: frozenset[str] | None, stats: ReadStats
-          ) -> Iterator[tuple[str, int, Any]]:
+_FOOTER = struct.Struct("<BQQQI")  # opcode, record length, summary start, summary offset start, crc
+
+
+def _summary_channels(stream: IO[bytes], topics: frozenset[str] | None) -> dict[int, tuple[str, bool] | None]:
+    """The channels of the file's summary section, when the stream can seek and the file
+    ends with an intact footer and summary (CRC checked). Writers such as mcap's own (the
+    simulator's drive.mcap) define each channel once, in the chunk where it is first used:
+    with that chunk damaged, the summary still says what every later message is."""
+    channels: dict[int, tuple[str, bool] | None] = {}
+    try:
+        if not stream.seekable():
+            return channels
+        start = stream.tell()
+        try:
+            end = stream.seek(0, os.SEEK_END)
+            tail = _FOOTER.size + len(_MAGIC)
+            if end < len(_MAGIC) + tail:
+                return channels
+            stream.seek(end - tail)
+            footer = stream.read(tail)
+            opcode, length, summary_start, _, crc = _FOOTER.unpack_from(footer)
+            footer_at = end - tail
+            if (footer[-len(_MAGIC):] != _MAGIC or opcode != Opcode.FOOTER or length != 20
+                    or not len(_MAGIC) <= summary_start < footer_at
+                    or footer_at - summary_start > _MAX_RECORD):
+                return channels
+            stream.seek(summary_start)
+            summary = stream.read(footer_at - summary_start)
+            if crc and zlib.crc32(footer[:_FOOTER.size - 4], zlib.crc32(summary)) != crc:
+                return channels
+            pos = 0
+            while pos + 9 <= len(summary):
+                opcode, length = _RECORD_HEAD.unpack_from(summary, pos)
+                if pos + 9 + length > len(summary):
+                    break
+                if opcode == Opcode.CHANNEL:
+                    _register(opcode, summary[pos + 9:pos + 9 + length], channels, topics)
+                pos += 9 + length
+        finally:
+            stream.seek(start)
+    except (OSError, ValueError):  # a pipe that says it seeks, a closed file: read forward only
+        return {}
+    return channels
+
+
+def _iter(src: _Source, topics: frozenset[str] | None, stats: ReadStats,
+          channels: dict[int, tuple[str, bool] | None]) -> Iterator[tuple[str, int, Any]]:
+    """``channels``: id → (topic, json) if wanted, else None; those known before reading."""
     report = _Problems(stats)
-    channels: dict[int, tuple[str, bool] | None] = {}  # id → (topic, json) if wanted, else None
     try:
         if not src.fill(len(_MAGIC)) or bytes(src.buf[:len(_MAGIC)]) != _MAGIC:
             stats.skipped_bytes += src.available
@@ -1043,7 +1113,7 @@ def _message(data: bytes, at: int, end: int, channels: dict[int, tuple[str, bool
     if is_json:
         try:
             value: Any = json.loads(payload)
-        except ValueError:
+        except (ValueError, RecursionError):  # RecursionError: arrays nested thousands deep
             stats.skipped_bytes += len(payload)
             report.add(f"A {topic} message at log time {log_time} is not valid JSON; it is skipped.")
             return
@@ -1087,7 +1157,8 @@ def iter_frames(source: Path | IO[bytes], stats: ReadStats | None = None) -> Ite
             msg = can.Message(timestamp=int(body.get("timestamp", log_time)) / 1e9,
                               arbitration_id=int(body["id"]), is_extended_id=bool(body["extended"]),
                               dlc=len(data), data=data, is_rx=body.get("direction") != "tx")
-        except (KeyError, TypeError, ValueError, AttributeError, binascii.Error):
+        except (KeyError, TypeError, ValueError, AttributeError, OverflowError, binascii.Error):
+            # OverflowError: a timestamp integer too large for a float
             bad += 1
             continue
         yield msg

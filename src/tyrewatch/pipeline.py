@@ -9,7 +9,7 @@ discards them. So a recording replayed gives what the truck computed live.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from typing import Any, Protocol
 
 import can
@@ -17,6 +17,7 @@ import can
 from tyrewatch.config import Config
 from tyrewatch.estimator.core import Estimate, Estimator, EstimatorParams
 from tyrewatch.j1939.codec import ROLLOVER_WARNINGS, STALE_BIT, STATES, InputDecoder, OutputEncoder
+from tyrewatch.j1939.imitation import OWN_PGNS, ImitationGuard
 from tyrewatch.replay import APPLY_GUARD_NS, step_by_log_time
 
 #: TFE_STATUS goes out at this period and on every change (INTERFACE.md section 2).
@@ -33,6 +34,40 @@ class Log(Protocol):
     def forces(self, t_ns: int, values: dict[str, float | None], state: str) -> None: ...
     def status(self, t_ns: int, fields: dict[str, Any]) -> None: ...
     def diagnostics(self, t_ns: int, counters: dict[str, Any]) -> None: ...
+
+
+class DeferredLog:
+    """A :class:`Log` that holds each record until :meth:`flush` writes it to ``target``.
+
+    The daemon's cycle puts its TFE_* frames on the bus before it spends time on the
+    MCAP writer (encoding, a chunk's compression now and then): the records keep their
+    order and content, only the moment they are written moves after the send.
+    """
+
+    def __init__(self, target: Any) -> None:
+        self.target = target
+        self._held: list[tuple[Callable[..., None], tuple[Any, ...]]] = []
+
+    def frame(self, t_ns: int, arbitration_id: int, extended: bool, data: bytes, direction: str) -> None:
+        self._held.append((self.target.frame, (t_ns, arbitration_id, extended, data, direction)))
+
+    def inputs(self, t_ns: int, values: dict[str, float | None]) -> None:
+        self._held.append((self.target.inputs, (t_ns, values)))
+
+    def forces(self, t_ns: int, values: dict[str, float | None], state: str) -> None:
+        # The estimator may reuse its dict for the next step: hold a copy.
+        self._held.append((self.target.forces, (t_ns, dict(values), state)))
+
+    def status(self, t_ns: int, fields: dict[str, Any]) -> None:
+        self._held.append((self.target.status, (t_ns, fields)))
+
+    def diagnostics(self, t_ns: int, counters: dict[str, Any]) -> None:
+        self._held.append((self.target.diagnostics, (t_ns, counters)))
+
+    def flush(self) -> None:
+        held, self._held = self._held, []
+        for write, args in held:
+            write(*args)
 
 
 def frame_time_ns(msg: can.Message) -> int:
@@ -77,30 +112,49 @@ class Pipeline:
         self._status_key: tuple[int, int, int] | None = None
         self._status_ns: int | None = None
         self._diagnostics_ns: int | None = None
-        self._extra: dict[str, Any] = {}
+        #: Extra /diagnostics sections (the daemon's loop, J1939 and bus figures), asked
+        #: for only when a /diagnostics message is due: computing them costs the daemon's
+        #: loop more than the record itself.
+        self.extra_diagnostics: Callable[[], dict[str, Any]] | None = None
         # group → signal → time (ns) of the last frame carrying that signal's error code
         self._errors: dict[str, dict[str, int]] = {}
+        # Frames imitating tyrewatch are dropped before the decoder. Strict (every frame from
+        # our address is someone else's) only where the caller sends and reports each frame
+        # with log_sent: a recording or a listener sees tyrewatch's own frames as received.
+        self.imitation = ImitationGuard(address, strict=transmit and not log_outputs)
 
-    def set_address(self, address: int) -> None:
+    def set_address(self, address: int | None) -> None:
         """Our source address changed (address claim): outputs go from it, and frames
-        from it are recognised as our own."""
-        self.encoder.source_address = address
+        from it are recognised as our own. None: we hold none (the claim was lost and no
+        address was free); outputs keep the last one (nothing is sent then) and frames from
+        it belong to its new holder."""
+        if address is not None:
+            self.encoder.source_address = address
         self.decoder.own_address = address
-
-    def set_diagnostics(self, **values: Any) -> None:
-        """Extra counters for /diagnostics (the daemon's loop and bus figures)."""
-        self._extra.update(values)
+        self.imitation.address = address
 
     def receive(self, msg: can.Message) -> None:
         """One frame from the bus or the recording: logged, decoded, handed over.
 
         Its timestamp is first rounded to the microsecond a log keeps, so the estimator
-        sees the same times live as in the replay of the log."""
+        sees the same times live as in the replay of the log. A frame that imitates
+        tyrewatch (:mod:`tyrewatch.j1939.imitation`) is logged and counted, never decoded."""
         self.frames_received += 1
         t_ns = frame_time_ns(msg)
         msg.timestamp = t_ns / 1e9
+        can_id = msg.arbitration_id
         if self.log is not None:
-            self.log.frame(t_ns, msg.arbitration_id, msg.is_extended_id, bytes(msg.data), "rx")
+            self.log.frame(t_ns, can_id, msg.is_extended_id, bytes(msg.data), "rx")
+        guard = self.imitation
+        # Two integer tests per frame here; the full check only for frames from our address
+        # or of our PGNs (none, on a bus without an imitator).
+        try:
+            imitates = (can_id & 0xFF == guard.address or (can_id >> 8) & 0x3FFFF in OWN_PGNS) \
+                and guard.check(msg, t_ns)
+        except Exception:  # not a usable frame (a fuzzer's): the decoder counts it as malformed
+            imitates = False
+        if imitates:
+            return
         d = self.decoder.decode(msg)
         if d is not None:
             self.estimator.handle(d.timestamp, d.name, d.values)
@@ -122,6 +176,7 @@ class Pipeline:
     def log_sent(self, t_ns: int, msg: can.Message) -> None:
         """A frame the caller sent (with ``log_outputs`` false: every frame it sent)."""
         self.frames_sent += 1
+        self.imitation.sent(msg)
         if self.log is not None:
             self.log.frame(t_ns, msg.arbitration_id, msg.is_extended_id, bytes(msg.data), "tx")
 
@@ -181,10 +236,12 @@ class Pipeline:
             "rejected": dict(sorted(d.counters.items())),
             "decoded": dict(sorted(d.decoded.items())),
             "active_sources": {str(pgn): sa for pgn, sa in sorted(d.active_sources.items())},
+            "imitation": self.imitation.diagnostics(),
         }
         if self.estimate is not None:
             out["estimator"] = {k: _finite_or_none(float(v)) for k, v in self.estimate.diagnostics.items()}
-        out.update(self._extra)
+        if self.extra_diagnostics is not None:
+            out.update(self.extra_diagnostics())
         return out
 
 

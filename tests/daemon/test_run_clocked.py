@@ -18,6 +18,7 @@ from typing import IO, Any
 import can
 import pytest
 
+from helpers.notifier import RecordingNotifier
 from tyrewatch.config import load_config
 from tyrewatch.daemon.node import Daemon, Hooks
 from tyrewatch.j1939.address_claim import Name
@@ -106,41 +107,21 @@ class World:
         self.clock.mono += round(seconds * 1e9) + self.stalls.get(self.sleeps, 0)
 
 
-class Notes:
-    def __init__(self) -> None:
-        self.sent: list[str] = []
-
-    def watchdog_interval(self) -> float | None:
-        return 2.0
-
-    def ready(self, status: str | None = None) -> bool:
-        self.sent.append("READY=1")
-        return True
-
-    def status(self, text: str) -> bool:
-        self.sent.append(f"STATUS={text}")
-        return True
-
-    def watchdog(self) -> bool:
-        self.sent.append("WATCHDOG=1")
-        return True
-
-    def stopping(self) -> bool:
-        self.sent.append("STOPPING=1")
-        return True
-
-
 _channels = itertools.count()
 
 
 def run_daemon(folder: Path, tmp_path: Path, frames: list[can.Message], cycles: int,
-               log_factory: Callable[..., Any] | None = None, **world_options: Any) -> tuple[Daemon, World]:
+               log_factory: Callable[..., Any] | None = None, on_world: Callable[[World], None] | None = None,
+               **world_options: Any) -> tuple[Daemon, World]:
     config_path = tmp_path / "vehicle.toml"
     config_path.write_text(f'[bus]\ninterface = "virtual"\nchannel = "clocked-{next(_channels)}"\n'
                            + (folder / "vehicle.toml").read_text())
     world = World(frames, **world_options)
+    if on_world is not None:
+        on_world(world)
     hooks = Hooks(bus_factory=partial(ScriptedBus, world), monotonic_ns=world.clock.monotonic_ns,
-                  wall_ns=world.clock.wall_ns, sleep=world.sleep, notifier=Notes(), log_factory=log_factory)
+                  wall_ns=world.clock.wall_ns, sleep=world.sleep,
+                  notifier=RecordingNotifier(watchdog_seconds=2.0), log_factory=log_factory)
     mcap = tmp_path / "mcap"
     mcap.mkdir()
     daemon = Daemon(load_config(config_path), mcap_dir=mcap, hooks=hooks)
@@ -193,6 +174,47 @@ def test_missed_deadlines_are_caught_up_and_counted(normal) -> None:
     # by the cycle each frame belongs to (the send itself happens late, 5 ms after it)
     lat = sorted(round(m.timestamp * 100) for _, m in world.sent if parse_id(m.arbitration_id).pgn == TFE_LAT)
     assert sorted({b - a for a, b in itertools.pairwise(lat)}) == [1, 4]  # the three late ones not sent
+
+
+def test_a_cycles_frames_go_out_before_its_records_are_written(drive, tmp_path: Path) -> None:
+    """The MCAP writer's time (encoding, now and then a chunk's compression) is not in
+    the input-to-output latency: when a cycle's /estimate/forces is written, its TFE_*
+    frames are already on the bus. And the daemon's /diagnostics sections (sorting a
+    thousand lags among them) are computed only for the records that carry them."""
+    folder, frames = drive
+    on_bus_when_written: dict[int, set[int]] = {}
+    world_box: list[World] = []
+
+    class WatchedLog(EstimateLog):
+        def forces(self, t_ns: int, values: dict[str, Any], state: str) -> None:
+            sent = world_box[0].sent
+            # cycle numbers: TFE frames carry their cycle's time (s) as their timestamp
+            on_bus_when_written[round(t_ns / 1e7)] = {round(m.timestamp * 100) for _, m in sent
+                                                      if parse_id(m.arbitration_id).pgn == TFE_LAT}
+            super().forces(t_ns, values, state)
+
+    computed = []
+    original = Daemon._diagnostics
+
+    def counting(self: Daemon) -> dict[str, Any]:
+        computed.append(1)
+        return original(self)
+
+    mp = pytest.MonkeyPatch()
+    mp.setattr(Daemon, "_diagnostics", counting)
+    try:
+        daemon, world = run_daemon(folder, tmp_path, frames, 300, log_factory=WatchedLog,
+                                   on_world=world_box.append)
+    finally:
+        mp.undo()
+    sent_cycles = {round(m.timestamp * 100) for _, m in world.sent
+                   if parse_id(m.arbitration_id).pgn == TFE_LAT}
+    assert len(sent_cycles) > 200
+    for t in sent_cycles:
+        assert t in on_bus_when_written[t], t
+    diagnostics = list(iter_messages(daemon.log.paths[0], ["/diagnostics"], ReadStats()))
+    assert len(diagnostics) == 3 and len(computed) == len(diagnostics)  # 3 s: one a second
+    assert all("loop" in body and "bus" in body for _, _, body in diagnostics)
 
 
 def test_a_long_stall_is_jumped_over(drive, tmp_path: Path) -> None:
@@ -310,7 +332,8 @@ def test_a_full_disk_stops_logging_not_estimating(drive, tmp_path: Path) -> None
     world = World(frames, stalls=Stalls())
     world_holder["world"] = world
     hooks = Hooks(bus_factory=partial(ScriptedBus, world), monotonic_ns=world.clock.monotonic_ns,
-                  wall_ns=world.clock.wall_ns, sleep=world.sleep, notifier=Notes(), log_factory=factory)
+                  wall_ns=world.clock.wall_ns, sleep=world.sleep,
+                  notifier=RecordingNotifier(watchdog_seconds=2.0), log_factory=factory)
     (folder_tmp / "mcap").mkdir()
     daemon = Daemon(load_config(config_path), mcap_dir=folder_tmp / "mcap", hooks=hooks)
     world.daemon = daemon

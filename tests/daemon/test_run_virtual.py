@@ -16,6 +16,7 @@ from pathlib import Path
 import can
 import pytest
 
+from helpers.notifier import RecordingNotifier
 from tyrewatch.config import load_config
 from tyrewatch.daemon.node import Daemon, Hooks
 from tyrewatch.j1939.address_claim import Name
@@ -27,30 +28,6 @@ from tyrewatch.pipeline import Pipeline, replay_frames
 _channels = itertools.count()
 TFE_LAT = database().group("TFE_LAT").pgn
 AC_ID = 0x18EEFFA0
-
-
-class SilentNotifier:
-    def __init__(self) -> None:
-        self.sent: list[str] = []
-
-    def watchdog_interval(self) -> float | None:
-        return 1.0
-
-    def ready(self, status: str | None = None) -> bool:
-        self.sent.append("READY=1")
-        return True
-
-    def status(self, text: str) -> bool:
-        self.sent.append(f"STATUS={text}")
-        return True
-
-    def watchdog(self) -> bool:
-        self.sent.append("WATCHDOG=1")
-        return True
-
-    def stopping(self) -> bool:
-        self.sent.append("STOPPING=1")
-        return True
 
 
 def bus_config(folder: Path, tmp_path: Path, extra: str = "") -> Path:
@@ -80,7 +57,7 @@ class Run:
     def __init__(self, config: Path, tmp_path: Path, frames: list[can.Message], seconds: float,
                  hooks: Hooks | None = None) -> None:
         self.config = load_config(config)
-        self.notifier = SilentNotifier()
+        self.notifier = RecordingNotifier()
         hooks = hooks or Hooks()
         hooks.notifier = self.notifier
         self.mcap = tmp_path / "mcap"
@@ -222,6 +199,6 @@ def test_cpu_affinity_that_cannot_be_applied_is_reported(drive, tmp_path: Path) 
         "\n[daemon]", "")) if False else bus_config(folder, tmp_path))
     text = config.source_text + "\n[daemon]\ncpu_affinity = [1000]\n"
     (tmp_path / "v2.toml").write_text(text)
-    daemon = Daemon(load_config(tmp_path / "v2.toml"), hooks=Hooks(notifier=SilentNotifier()))
+    daemon = Daemon(load_config(tmp_path / "v2.toml"), hooks=Hooks(notifier=RecordingNotifier()))
     problems = daemon.apply_system_settings()
     assert problems == ["daemon.cpu_affinity [1000]: not applied (Invalid argument)"]

@@ -42,7 +42,10 @@ TIMEOUT_ENV = "TYREWATCH_E2E_TIMEOUT"
 FORCE_MODE_ENV = "TYREWATCH_E2E_MODE"
 CHANNELS = ("vcan0", "vcan1")
 
-DEFAULT_TIMEOUT = 300.0
+# The whole e2e session takes 2-3 min in a guest beside the suite's other worker (the
+# daemon tests run three daemons); a host loaded by other jobs can double that, and a
+# timeout would hide which test was slow. CI's own limit is 90 min.
+DEFAULT_TIMEOUT = 900.0
 # Left between the command's own timeout and the hard kill: boot, `timeout -k`, power-off.
 GRACE = 45.0
 UML_MEMORY = "1G"

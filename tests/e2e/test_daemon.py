@@ -254,11 +254,10 @@ def test_estimates_match_replay_of_the_daemons_log(drive_run: DriveRun) -> None:
     contents, replayed = r.contents, r.replayed
     late = late_frames(contents)
     # The APPLY_GUARD_NS wait never applies a frame early, and the daemon's own count of
-    # late frames agrees with its log.
+    # late frames agrees with its log (/diagnostics counts up to its own cycle's frames).
     assert all(t >= due_cycle(f) for t, f in contents.applied)
     for t_diag, body in contents.diagnostics:
-        if body.get("loop"):
-            assert body["loop"]["late_frames"] == sum(t < t_diag for t, _ in late), t_diag
+        assert body["loop"]["late_frames"] == sum(t <= t_diag for t, _ in late), t_diag
     divergence = first_divergence(contents)
     end = divergence if divergence is not None else math.inf
 

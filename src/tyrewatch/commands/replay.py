@@ -13,6 +13,7 @@ skipped: the summary says how much), 2 bad usage, config or LOG (one line naming
 from __future__ import annotations
 
 import argparse
+import io
 import math
 import shlex
 import sys
@@ -179,8 +180,9 @@ def _estimate(args: argparse.Namespace, config: Config, source: LogSource,
             log = EstimateLog(args.mcap, metadata={"version": __version__, "config": config.source_text,
                                                    "command_line": _command_line(args)},
                               segment_seconds=args.segment_seconds)
-        # A replay sends nothing, but it logs what the node would have sent.
-        pipeline = Pipeline(config, log=log, transmit=config.bus.transmit)
+        # A replay sends nothing, but it logs what the node would have sent; with no log
+        # to keep them, the TFE_* frames are not encoded at all (5-10 % of a replay).
+        pipeline = Pipeline(config, log=log, transmit=config.bus.transmit and log is not None)
         summary = Summary(pipeline.period_ns)
         for t_ns, estimate in replay_frames(inputs(), pipeline):
             summary.add(t_ns, estimate)
@@ -240,7 +242,10 @@ class _CsvWriter:
         self.names = ESTIMATE_NAMES
         self.states = STATES
         self.tmp = path.with_name(path.name + ".partial")
-        self.file: IO[str] = self.tmp.open("w", encoding="ascii", newline="\n")
+        from tyrewatch.mcaplog import create_private
+
+        # Mode 0640 at most, as the MCAP log: the side file becomes the CSV by rename.
+        self.file: IO[str] = io.TextIOWrapper(create_private(self.tmp), encoding="ascii", newline="\n")
         self.file.write(",".join(("time_ns", *ESTIMATE_NAMES, "state")) + "\n")
 
     def row(self, t_ns: int, e: Estimate) -> None:

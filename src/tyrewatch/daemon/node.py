@@ -30,7 +30,7 @@ from tyrewatch.config import Config
 from tyrewatch.daemon.buslink import BusLink
 from tyrewatch.daemon.ratekeeper import Ratekeeper
 from tyrewatch.j1939.codec import STATES
-from tyrewatch.pipeline import APPLY_GUARD_NS, Pipeline, frame_time_ns
+from tyrewatch.pipeline import APPLY_GUARD_NS, DeferredLog, Pipeline, frame_time_ns
 
 log = logging.getLogger("tyrewatch.run")
 
@@ -70,6 +70,7 @@ class Daemon:
         self.link = BusLink(config.bus, factory=self.hooks.bus_factory)
         self.log: Any = None
         self.pipeline = Pipeline(config, transmit=self.transmit, log_outputs=False)
+        self.pipeline.extra_diagnostics = self._diagnostics
         self.period_ns = self.pipeline.period_ns
         self._stop = False
         self._reopen = False
@@ -110,7 +111,7 @@ class Daemon:
             "version": __version__, "config": self.config.source_text, "command_line": self.command_line,
             "start_time_ns": str(start_wall_ns), "channel": str(self.config.bus.channel),
         }, segment_seconds=self.config.daemon.segment_seconds)
-        self.pipeline.log = self.log
+        self.pipeline.log = DeferredLog(self.log)
         log.info("logging to %s", path)
 
     def apply_system_settings(self) -> list[str]:
@@ -172,6 +173,7 @@ class Daemon:
                     self._send(self.node.dm1(t_ns, int(e.stale) if e is not None else 0,
                                              self.pipeline.recent_errors(t_ns)), t_ns)
                     last_dm1 = t_ns
+                self._write_log()
                 self._service(t_ns)
                 if watchdog_period_ns and t_ns - last_watchdog >= watchdog_period_ns:
                     self.notifier.watchdog()
@@ -209,19 +211,27 @@ class Daemon:
             p.receive(msg)
             self._send(node.handle(msg, real), t_ns)
         self._send(node.poll(real), t_ns)
-        if node.address is not None:
+        if node.address is not None or self.transmit:
+            # None only after a lost claim: frames from the address we held are its new
+            # holder's, not imitations of ours.
             p.set_address(node.address)
         out = p.cycle(t_ns, missed)
         if send and self.transmit and node.may_send(real):
             for msg in out:
                 if self.link.send(msg, now):
                     p.log_sent(t_ns, msg)
-        if self.log is not None:
-            self._watch_log()
+
+    def _diagnostics(self) -> dict[str, Any]:
         link = self.link
-        p.set_diagnostics(loop=self._loop_figures(), j1939=node.diagnostics(),
-                          bus={"state": link.state, "problem": link.problem, **link.counters,
-                               "error_frames": dict(link.errors)})
+        return {"loop": self._loop_figures(), "j1939": self.node.diagnostics(),
+                "bus": {"state": link.state, "problem": link.problem, **link.counters,
+                        "error_frames": dict(link.errors)}}
+
+    def _write_log(self) -> None:
+        """The cycle's records, after its frames went out (see DeferredLog)."""
+        if self.log is not None:
+            self.pipeline.log.flush()
+            self._watch_log()
 
     def _send(self, frames: list[can.Message], t_ns: int) -> None:
         if not frames or not self.transmit:
@@ -291,5 +301,6 @@ class Daemon:
         self.notifier.stopping()
         self.link.close()
         if self.log is not None:
+            self.pipeline.log.flush()
             self.log.close()
             log.info("MCAP closed: %s", ", ".join(str(p) for p in self.log.paths))

@@ -54,6 +54,7 @@ from tyrewatch.j1939.codec import (
     J1939Database,
     database,
 )
+from tyrewatch.j1939.imitation import OWN_PGNS, SENT_PGNS
 from tyrewatch.j1939.transport import PGN_TP_CM, PGN_TP_DT
 
 FORMAT = 1  # of the JSON report (report.schema.json)
@@ -266,6 +267,13 @@ class Analyzer:
         self.rejected: dict[int, Counter[str]] = {}
         self.bus_events: list[str] = []
         self._input_pgns = {self.db.group(g).pgn: g for g in INPUT_GROUPS}
+        # For the imitation findings: by source address, received frames of tyrewatch's
+        # own PGNs, of PGNs tyrewatch never sends, and of any PGN; the addresses a
+        # tyrewatch MCAP marks frames as sent from.
+        self._own_pgn_rx: Counter[int] = Counter()
+        self._never_ours_rx: Counter[int] = Counter()
+        self._rx_by_source: Counter[int] = Counter()
+        self._tx_sources: set[int] = set()
 
     def begin(self, start: float) -> None:
         """The observed span starts at ``start`` (a live listen: when the bus was open)."""
@@ -290,8 +298,15 @@ class Analyzer:
         self.streams.add(msg.timestamp, pgn, can_id & 0xFF, (can_id >> 26) & 7,
                          (can_id >> 8) & 0xFF if pf < 240 else 0xFF)
         self.network.feed(msg)
+        source = can_id & 0xFF
         if not msg.is_rx:
+            self._tx_sources.add(source)
             return  # a frame the recording node sent itself: not an input
+        self._rx_by_source[source] += 1
+        if pgn in OWN_PGNS:
+            self._own_pgn_rx[source] += 1
+        elif pgn not in SENT_PGNS:
+            self._never_ours_rx[source] += 1
         counters = self.decoder.counters
         before = [counters[k] for k in _REJECTIONS_OF_AN_INPUT] if pgn in self._input_pgns else None
         d = self.decoder.decode(msg)
@@ -485,6 +500,7 @@ class Analyzer:
                 if c.address == own and c.name != str(ours):
                     out.append(Finding("warning", "address claim", f"tyrewatch's preferred address "
                                        f"{hex_address(own)} is claimed by NAME {c.name}"))
+        out += self._imitation_findings(network)
         for d in network.dm1:
             lit = [k.replace("_", " ") for k, v in d.lamps.items() if v == "on"]
             if lit:
@@ -497,6 +513,44 @@ class Analyzer:
                                    f"{lost} of {t.started} sessions not completed"))
         if log is not None and not log.get("clean", True):
             out.append(Finding("warning", "log", f"damaged: {log.get('describe')}"))
+        return out
+
+
+    def _imitation_findings(self, network: NetworkReport) -> list[Finding]:
+        """Frames that imitate tyrewatch (tyrewatch.j1939.imitation has the rules the
+        daemon applies; a bystander knows less): tyrewatch's address is the one a tyrewatch
+        MCAP marks its sent frames with, else the one its NAME (from the config) claims,
+        else the preferred address; without a config, only several senders of its PGNs."""
+        out: list[Finding] = []
+        ours = set(self._tx_sources)
+        if not ours and self.config is not None:
+            name = str(Name(identity_number=self.config.bus.name_identity))
+            ours = {c.address for c in network.address_claims if c.name == name and c.address != 0xFE}
+            if len(ours) > 1:
+                out.append(Finding("warning", "imitation", f"tyrewatch's NAME {name} claimed from "
+                                   f"{_addresses(sorted(ours))}: tyrewatch moved (a lost claim), or "
+                                   "another node claims with its NAME (a second unit with the same "
+                                   "bus.name_identity)"))
+            ours = ours or {self.config.bus.preferred_address}
+        others = {a: n for a, n in sorted(self._own_pgn_rx.items()) if a not in ours}
+        if ours:
+            for a, n in others.items():
+                out.append(Finding("warning", "imitation", f"{n} frames of tyrewatch's own PGNs (TFE_*) from "
+                                   f"{hex_address(a)}, not tyrewatch's address ({_addresses(sorted(ours))}): "
+                                   "another tyrewatch or a node imitating it; a receiver that matches by PGN "
+                                   "takes them for tyrewatch's estimates"))
+        elif len(others) > 1:
+            out.append(Finding("warning", "imitation", f"tyrewatch's own PGNs (TFE_*) from {len(others)} "
+                               f"sources ({_addresses(others)}): all but one imitate it (give --config to "
+                               "say which address is tyrewatch's)"))
+        for a in sorted(ours):
+            # From a tyrewatch MCAP every received frame from its address is someone else's;
+            # from a plain recording only the PGNs tyrewatch never sends can be told apart.
+            n = self._rx_by_source[a] if self._tx_sources else self._never_ours_rx[a]
+            if n:
+                out.append(Finding("warning", "imitation", f"{n} frames from {hex_address(a)}, tyrewatch's "
+                                   "address, that tyrewatch did not send: another node uses its address "
+                                   "(tyrewatch ignores them)"))
         return out
 
 

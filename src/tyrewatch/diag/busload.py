@@ -200,8 +200,11 @@ class BusLoad:
         whole = math.floor(seconds)
         lo = mean = hi = None
         if whole >= 1:
-            loads = [100.0 * self._per_second.get(i, 0) / self.bitrate for i in range(whole)]
-            lo, mean, hi = min(loads), sum(loads) / whole, max(loads)
+            # Over the seconds that had frames (the others are 0 %): a damaged timestamp
+            # can make the span years long.
+            loads = [100.0 * n / self.bitrate for i, n in self._per_second.items() if 0 <= i < whole]
+            lo = min(loads) if len(loads) == whole else 0.0
+            mean, hi = sum(loads) / whole, max(loads, default=0.0)
         return LoadFigures(self.bitrate, seconds, self.frames, self.bits, self.worst,
                            100.0 * self.bits / capacity, 100.0 * self.worst / capacity,
                            self.frames / seconds, lo, mean, hi, self.error_frames, self.fd_frames)

@@ -137,7 +137,9 @@ def judge(stream: Stream | None, cycle: float | None, span: tuple[float, float] 
                             f"(longest {_ms(longest)})")
     fast = median < cycle / FAST_FACTOR and not on_change
     if fast:
-        reasons_list.append(f"every {_ms(median)}: {cycle / median:.3g}× the expected rate ({_ms(cycle)})")
+        # median 0: duplicated frames (a damaged or doubled log), not a rate to divide by
+        times = f"{cycle / median:.3g}×" if median > 0 else "many times"
+        reasons_list.append(f"every {_ms(median)}: {times} the expected rate ({_ms(cycle)})")
     if median > SLOW_FACTOR * cycle:
         verdict = "slow"
     elif jittery or gaps:

@@ -20,7 +20,7 @@ from tyrewatch.estimator import dynamics as dyn
 from tyrewatch.estimator import validity
 from tyrewatch.estimator.differentiator import GATE_TOL_X1, SIGMA_X1, SuperTwistingDifferentiator
 from tyrewatch.estimator.filters import FilteredDifference
-from tyrewatch.estimator.inputs import GROUPS, InputMap, InputState, Signal
+from tyrewatch.estimator.inputs import GROUPS, KMH, STALE_PERIODS, InputMap, InputState, Signal, _mean, _mean2
 from tyrewatch.estimator.observer import (
     RandomWalkKalman,
     SquareSuperTwistingObserver,
@@ -28,11 +28,13 @@ from tyrewatch.estimator.observer import (
     least_squares,
     row_scale,
 )
+from tyrewatch.estimator.plausibility import Plausibility
 from tyrewatch.estimator.roll import RollEstimator
-from tyrewatch.estimator.vertical import AxleArrays, RolloverMonitor, VerticalForces
+from tyrewatch.estimator.vertical import P_ATM, AxleArrays, RolloverMonitor, VerticalForces
 from tyrewatch.names import OUTPUT_NAMES
 
 DIFF_TAU = 0.03  # s, the least-squares peer's derivative filter
+ROLL_LAG = 0.15  # s, how a body's roll lags its lateral acceleration, without the bellows to say
 VELOCITIES = ("yaw_rate", "omega_front", "omega_rear", "trailer_yaw_rate", "omega_trailer")
 
 
@@ -144,6 +146,17 @@ class Estimator:
         rp = p.rigid
         self.inputs = InputState()
         self.map = InputMap(rp.rw, rp.rwt, tuple(a.brake_gain for a in p.axles))
+        self._trailer_brake_gain = 2.0 * sum(self.map.brake_gain[2:])
+        self._handlers: dict[str, Callable[[float, Mapping[str, float]], None]] = {
+            "VDC2": self._on_vdc2, "HRW": self._on_hrw, "EEC1": self._on_eec1, "ETC2": self._on_etc2,
+            "EBC3": self._on_ebc3, "ASC4": self._on_asc4, "TRLR_DYN": self._on_trlr_dyn,
+            "TRLR_WS": self._on_trlr_ws, "TRLR_SUSP1": self._on_trlr_susp1,
+            "TRLR_SUSP2": self._on_trlr_susp2, "CCVS1": self._on_ccvs1}
+        self._bellow_queue: list[tuple[Any, ...]] = []
+        #: Bellow frames ``handle`` holds for the next ``step`` (64 ≈ 0.4 s of the three
+        #: groups); beyond it, ``handle`` feeds the filter itself, so memory stays bounded
+        #: for a caller that never steps.
+        self.bellow_queue_limit = 64
         if differentiator is None:
             # Step 1 is the robust exact differentiator; the explicit-inversion peer keeps
             # the filtered finite difference it is defined with (MODEL.md §5).
@@ -183,6 +196,13 @@ class Estimator:
         self.condition = math.nan
         # Constant for the vehicle, so computed once (the same expressions step used).
         self._loads = self._static_group_loads()
+        # Cross-checks of the inputs (plausibility.py): sensors that send wrong numbers.
+        self.checks = Plausibility(p.axles, rp.rw, rp.rwt, rp.steering_ratio, self._loads)
+        # Each unit's bellow signals (InputState names), for ``_trust``.
+        self._spring_inputs = tuple(tuple(f"bellow_{k}" for i, a in enumerate(p.axles) if a.unit == unit
+                                          for k in (2 * i, 2 * i + 1)) for unit in (0, 1))
+        # Tractor, trailer: yaw rate and wheels fit to learn biases from; bellows fit for the roll.
+        self._ay_lagged = [math.nan, math.nan]  # the lateral accelerometers through ROLL_LAG
         trailer_x = np.array([a.position for a in p.axles if a.unit == 1])
         self._scrub_gain = dyn.tridem_scrub_gain(trailer_x, self._loads[2], p.cornering_coefficient)
         # Per unit, (ℓs·A, index of the left bellow, of the right) of each axle for M_s.
@@ -195,16 +215,245 @@ class Estimator:
 
     # ------------------------------------------------------------------ inputs
     def handle(self, t: float, group: str, values: Mapping[str, float]) -> None:
-        """One decoded input group (its DBC name) received at ``t``."""
+        """One decoded input group (its DBC name) received at ``t``; ``values`` by DBC
+        signal name in the DBC's units, NaN when missing (``Decoded.values``).
+
+        Each group has its own handler doing what ``InputMap.update`` does for it, the same
+        floating-point operations in the same order, without the generic loops (a mapping
+        that lacks one of the group's signals takes ``InputMap`` itself). The bellow groups'
+        pressures are queued and fed to the bellow filter when ``step`` starts: the same
+        updates in the same order, since nothing reads the filter in between, but the
+        filter's cost (≈ 3× a frame's decode and dispatch) is the cycle's, not the frame's.
+        """
+        if not self.checks.accept(t, group, values):
+            return  # older than the group's last frame: a clock stepped back
+        on = self._handlers.get(group)
+        if on is not None:
+            try:
+                on(t, values)
+                return
+            except KeyError:  # handlers read every signal before they change anything
+                pass
         if group in _MAPPED_GROUPS:
             self.map.update(self.inputs, group, t, values)
         bellows = _BELLOWS.get(group)
         if bellows is not None:
             axles, names = bellows
-            self.vertical.on_bellows(t, axles, [values.get(n, math.nan) * 1000.0 for n in names])
+            self._queue_bellows((t, axles, *(values.get(n, math.nan) for n in names)))
+
+    def _queue_bellows(self, sample: tuple[Any, ...]) -> None:
+        """(t, axles, their pressures in kPa ...) for the bellow filter, at the next step."""
+        q = self._bellow_queue
+        q.append(sample)
+        if len(q) >= self.bellow_queue_limit:
+            self._feed_bellows()
+
+    def _feed_bellows(self) -> None:
+        """The queued bellow samples into the filter, in arrival order (in Pa, as kPa ×
+        1000.0: the product ``handle`` computed before it queued them).
+
+        A gauge pressure at or below vacuum is no measurement, and the filter would take a
+        fractional power of the negative absolute pressure it implies (a complex number,
+        then a TypeError): it goes in as NaN, which the filter skips. Decoded frames
+        cannot carry one (the J1939 field has no sign); a caller of ``handle`` can."""
+        q, self._bellow_queue = self._bellow_queue, []
+        on_bellows = self.vertical.on_bellows
+        for t, axles, *kpa in q:
+            on_bellows(t, axles, [p * 1000.0 if p > _VACUUM_KPA else math.nan for p in kpa])
+
+    def _on_vdc2(self, t: float, v: Mapping[str, float]) -> None:
+        steer, yaw, ay, ax = (v["SteerWheelAngle"], v["YawRate"], v["LateralAcceleration"],
+                              v["LongitudinalAcceleration"])
+        st = self.inputs
+        if _isfinite(yaw) or _isfinite(steer) or _isfinite(ay) or _isfinite(ax) or _any_finite(v):
+            _arrived(st, "VDC2", t)
+        sigs = st.signals
+        g = sigs.get
+        if _isfinite(steer):
+            s = g("steer_wheel_angle") or _signal(sigs, "steer_wheel_angle")
+            s.value, s.time, s.count = steer, t, s.count + 1
+        if _isfinite(yaw):
+            s = g("yaw_rate") or _signal(sigs, "yaw_rate")
+            s.value, s.time, s.count = yaw, t, s.count + 1
+        if _isfinite(ay):
+            s = g("ay_sensor") or _signal(sigs, "ay_sensor")
+            s.value, s.time, s.count = ay, t, s.count + 1
+        if _isfinite(ax):
+            s = g("ax_sensor") or _signal(sigs, "ax_sensor")
+            s.value, s.time, s.count = ax, t, s.count + 1
+
+    def _on_hrw(self, t: float, v: Mapping[str, float]) -> None:
+        fl, fr, rl, rr = (v["FrontAxleLeftWheelSpeed"], v["FrontAxleRightWheelSpeed"],
+                          v["RearAxleLeftWheelSpeed"], v["RearAxleRightWheelSpeed"])
+        st = self.inputs
+        if _isfinite(fl) or _isfinite(fr) or _isfinite(rl) or _isfinite(rr) or _any_finite(v):
+            _arrived(st, "HRW", t)
+        sigs = st.signals
+        g = sigs.get
+        rw = self.map.wheel_radius
+        front = _mean2(fl, fr) * KMH  # InputMap._hrw's front * KMH, its first product
+        omega = front / rw
+        if _isfinite(omega):
+            s = g("omega_front") or _signal(sigs, "omega_front")
+            s.value, s.time, s.count = omega, t, s.count + 1
+        omega = _mean2(rl, rr) * KMH / rw
+        if _isfinite(omega):
+            s = g("omega_rear") or _signal(sigs, "omega_rear")
+            s.value, s.time, s.count = omega, t, s.count + 1
+        if _isfinite(front):
+            s = g("speed_front") or _signal(sigs, "speed_front")
+            s.value, s.time, s.count = front, t, s.count + 1
+
+    def _on_eec1(self, t: float, v: Mapping[str, float]) -> None:
+        torque, speed = v["ActualEnginePercentTorque"], v["EngineSpeed"]
+        st = self.inputs
+        if _isfinite(torque) or _isfinite(speed) or _any_finite(v):
+            _arrived(st, "EEC1", t)
+        sigs = st.signals
+        g = sigs.get
+        if _isfinite(torque):
+            s = g("engine_torque_pct") or _signal(sigs, "engine_torque_pct")
+            s.value, s.time, s.count = torque, t, s.count + 1
+        if _isfinite(speed):
+            s = g("engine_speed") or _signal(sigs, "engine_speed")
+            s.value, s.time, s.count = speed, t, s.count + 1
+
+    def _on_etc2(self, t: float, v: Mapping[str, float]) -> None:
+        ratio = v["TransmissionActualGearRatio"]
+        st = self.inputs
+        if _isfinite(ratio) or _any_finite(v):
+            _arrived(st, "ETC2", t)
+        sigs = st.signals
+        g = sigs.get
+        if _isfinite(ratio):
+            s = g("gear_ratio") or _signal(sigs, "gear_ratio")
+            s.value, s.time, s.count = ratio, t, s.count + 1
+
+    def _on_ebc3(self, t: float, v: Mapping[str, float]) -> None:
+        fl, fr, rl, rr = (v["BrkApplPressFrontAxleLeftWheel"], v["BrkApplPressFrontAxleRightWheel"],
+                          v["BrkApplPressRearAxle1LeftWheel"], v["BrkApplPressRearAxle1RightWheel"])
+        st = self.inputs
+        if _isfinite(fl) or _isfinite(fr) or _isfinite(rl) or _isfinite(rr) or _any_finite(v):
+            _arrived(st, "EBC3", t)
+        sigs = st.signals
+        g = sigs.get
+        gain = self.map.brake_gain
+        torque = gain[0] * (fl + fr)
+        if _isfinite(torque):
+            s = g("brake_torque_front") or _signal(sigs, "brake_torque_front")
+            s.value, s.time, s.count = torque, t, s.count + 1
+        torque = gain[1] * (rl + rr)
+        if _isfinite(torque):
+            s = g("brake_torque_rear") or _signal(sigs, "brake_torque_rear")
+            s.value, s.time, s.count = torque, t, s.count + 1
+
+    def _on_asc4(self, t: float, v: Mapping[str, float]) -> None:
+        fl, fr, rl, rr = (v["BellowPressFrontAxleLeft"], v["BellowPressFrontAxleRight"],
+                          v["BellowPressRearAxleLeft"], v["BellowPressRearAxleRight"])
+        st = self.inputs
+        if _isfinite(fl) or _isfinite(fr) or _isfinite(rl) or _isfinite(rr) or _any_finite(v):
+            _arrived(st, "ASC4", t)
+        sigs = st.signals
+        g = sigs.get
+        if _isfinite(fl):
+            s = g("bellow_0") or _signal(sigs, "bellow_0")
+            s.value, s.time, s.count = fl, t, s.count + 1
+        if _isfinite(fr):
+            s = g("bellow_1") or _signal(sigs, "bellow_1")
+            s.value, s.time, s.count = fr, t, s.count + 1
+        if _isfinite(rl):
+            s = g("bellow_2") or _signal(sigs, "bellow_2")
+            s.value, s.time, s.count = rl, t, s.count + 1
+        if _isfinite(rr):
+            s = g("bellow_3") or _signal(sigs, "bellow_3")
+            s.value, s.time, s.count = rr, t, s.count + 1
+        self._queue_bellows((t, (0, 1), fl, fr, rl, rr))
+
+    def _on_trlr_dyn(self, t: float, v: Mapping[str, float]) -> None:
+        yaw, ay, ax, art = (v["TrailerYawRate"], v["TrailerLateralAcceleration"],
+                            v["TrailerLongitudinalAcceleration"], v["ArticulationAngle"])
+        st = self.inputs
+        if _isfinite(yaw) or _isfinite(ay) or _isfinite(ax) or _isfinite(art) or _any_finite(v):
+            _arrived(st, "TRLR_DYN", t)
+        sigs = st.signals
+        g = sigs.get
+        if _isfinite(yaw):
+            s = g("trailer_yaw_rate") or _signal(sigs, "trailer_yaw_rate")
+            s.value, s.time, s.count = yaw, t, s.count + 1
+        if _isfinite(ay):
+            s = g("trailer_ay_sensor") or _signal(sigs, "trailer_ay_sensor")
+            s.value, s.time, s.count = ay, t, s.count + 1
+        if _isfinite(ax):
+            s = g("trailer_ax_sensor") or _signal(sigs, "trailer_ax_sensor")
+            s.value, s.time, s.count = ax, t, s.count + 1
+        if _isfinite(art):
+            s = g("articulation") or _signal(sigs, "articulation")
+            s.value, s.time, s.count = art, t, s.count + 1
+
+    def _on_trlr_ws(self, t: float, v: Mapping[str, float]) -> None:
+        a, b, c, d = (v["Axle1LeftWheelSpeed"], v["Axle1RightWheelSpeed"], v["Axle2LeftWheelSpeed"],
+                      v["Axle2RightWheelSpeed"])
+        st = self.inputs
+        if _isfinite(a) or _isfinite(b) or _isfinite(c) or _isfinite(d) or _any_finite(v):
+            _arrived(st, "TRLR_WS", t)
+        sigs = st.signals
+        g = sigs.get
+        omega = _mean(a, b, c, d) * KMH / self.map.trailer_wheel_radius
+        if _isfinite(omega):
+            s = g("omega_trailer") or _signal(sigs, "omega_trailer")
+            s.value, s.time, s.count = omega, t, s.count + 1
+
+    def _on_trlr_susp1(self, t: float, v: Mapping[str, float]) -> None:
+        l1, r1, l2, r2 = (v["Axle1LeftBellowPressure"], v["Axle1RightBellowPressure"],
+                          v["Axle2LeftBellowPressure"], v["Axle2RightBellowPressure"])
+        st = self.inputs
+        if _isfinite(l1) or _isfinite(r1) or _isfinite(l2) or _isfinite(r2) or _any_finite(v):
+            _arrived(st, "TRLR_SUSP1", t)
+        sigs = st.signals
+        g = sigs.get
+        if _isfinite(l1):
+            s = g("bellow_4") or _signal(sigs, "bellow_4")
+            s.value, s.time, s.count = l1, t, s.count + 1
+        if _isfinite(r1):
+            s = g("bellow_5") or _signal(sigs, "bellow_5")
+            s.value, s.time, s.count = r1, t, s.count + 1
+        if _isfinite(l2):
+            s = g("bellow_6") or _signal(sigs, "bellow_6")
+            s.value, s.time, s.count = l2, t, s.count + 1
+        if _isfinite(r2):
+            s = g("bellow_7") or _signal(sigs, "bellow_7")
+            s.value, s.time, s.count = r2, t, s.count + 1
+        self._queue_bellows((t, (2, 3), l1, r1, l2, r2))
+
+    def _on_trlr_susp2(self, t: float, v: Mapping[str, float]) -> None:
+        left, right, brake = (v["Axle3LeftBellowPressure"], v["Axle3RightBellowPressure"],
+                              v["TrailerBrakePressure"])
+        st = self.inputs
+        if _isfinite(left) or _isfinite(right) or _isfinite(brake) or _any_finite(v):
+            _arrived(st, "TRLR_SUSP2", t)
+        sigs = st.signals
+        g = sigs.get
+        if _isfinite(left):
+            s = g("bellow_8") or _signal(sigs, "bellow_8")
+            s.value, s.time, s.count = left, t, s.count + 1
+        if _isfinite(right):
+            s = g("bellow_9") or _signal(sigs, "bellow_9")
+            s.value, s.time, s.count = right, t, s.count + 1
+        # InputMap._trlr_susp2's 2.0 * sum(gains) * p, its product computed once.
+        torque = self._trailer_brake_gain * brake
+        if _isfinite(torque):
+            s = g("brake_torque_trailer") or _signal(sigs, "brake_torque_trailer")
+            s.value, s.time, s.count = torque, t, s.count + 1
+        self._queue_bellows((t, (4,), left, right))
+
+    def _on_ccvs1(self, t: float, v: Mapping[str, float]) -> None:
+        if _any_finite(v):  # its time only (plausibility and diagnostics)
+            _arrived(self.inputs, "CCVS1", t)
 
     # ------------------------------------------------------------------ one cycle
     def step(self, t: float) -> Estimate:
+        if self._bellow_queue:
+            self._feed_bellows()
         p, rp = self.p, self.p.rigid
         dt = 1.0 / p.rate_hz if self.t is None else max(t - self.t, 1e-4)
         # Cycle times are epoch seconds, good to ~0.2 µs as floats: a nominal step comes
@@ -214,6 +463,7 @@ class Estimator:
             dt = 1.0 / p.rate_hz
         self.t = t
         sig = self.inputs.signals
+        self.checks.update(t, dt, sig)  # first: it takes erratic wheels out of the axle speeds
         # Every other input this cycle uses, read once (NaN if never seen).
         (steer, ay_s, ax_s, ay_t, ax_t, brake_f, brake_r, brake_t, gear, engine, omega_t,
          *bellows) = [sig.get(name, _NO_SIGNAL).value for name in _STEP_INPUTS]
@@ -227,8 +477,21 @@ class Estimator:
         # Accelerations of the units' CoGs (lever arms, roll).
         roll1, roll2 = self._roll
         m1, m2 = self._roll_moments(bellows)
-        g_phi1 = roll1.update(m1, ay_s, x[1] * rp.rw, r1, xdot[0], dt)
-        g_phi2 = roll2.update(m2, ay_t, x[4] * rp.rwt, r2, xdot[3], dt)
+        # Nothing is learned from a unit whose yaw rate or wheels are stale or erratic
+        # (``_trust``; found by the fault campaign). Bellows in doubt: the roll is then
+        # the roll gradient's γ·a_y, lagged as the body
+        # lags the lateral acceleration (without the lag, a lane change's fy_front is off
+        # by 14 % of its peak for half a second).
+        learn1, learn2, springs1, springs2 = self._trust(t, sig)
+        lag = 1.0 - math.exp(-dt / ROLL_LAG)
+        lp = self._ay_lagged
+        for k, a in enumerate((ay_s, ay_t)):
+            if math.isfinite(a):
+                lp[k] = lp[k] + lag * (a - lp[k]) if math.isfinite(lp[k]) else a
+        g_phi1 = (roll1.update(m1, ay_s, x[1] * rp.rw, r1 if learn1 else math.nan, xdot[0], dt) if springs1
+                  else roll1.update(math.nan, lp[0], math.nan, math.nan, 0.0, dt))
+        g_phi2 = (roll2.update(m2, ay_t, x[4] * rp.rwt, r2 if learn2 else math.nan, xdot[3], dt) if springs2
+                  else roll2.update(math.nan, lp[1], math.nan, math.nan, 0.0, dt))
         ax1, ay1 = dyn.cog_acceleration(ax_s, ay_s - roll1.bias, r1, xdot[0], RollEstimator.angle(g_phi1),
                                         0.0, p.sensor_tractor, p.cog_height_tractor)
         axt, ayt = dyn.cog_acceleration(ax_t, ay_t - roll2.bias, r2, xdot[3], RollEstimator.angle(g_phi2),
@@ -236,8 +499,8 @@ class Estimator:
 
         # Longitudinal accelerometer bias (and slow pitch): against the free-rolling
         # wheels' acceleration, learned while no brake acts on them.
-        axt = self._bias_t.correct(axt, rp.rwt * xdot[4], brake_t, dt)
-        ax1 = self._bias_1.correct(ax1, rp.rw * xdot[1], brake_f, dt)
+        axt = self._bias_t.correct(axt, rp.rwt * xdot[4] if learn2 else math.nan, brake_t, dt)
+        ax1 = self._bias_1.correct(ax1, rp.rw * xdot[1] if learn1 else math.nan, brake_f, dt)
 
         tf, tr, tt = dyn.wheel_torques(engine, gear, _zero_nan(brake_f), _zero_nan(brake_r),
                                        _zero_nan(brake_t), rp)
@@ -289,12 +552,38 @@ class Estimator:
         return x, np.asarray(self._differentiate(np.array(fresh), t, dt), dtype=float).tolist()
 
     def _articulation(self, art: Signal, t: float, r1: float, r2: float, dt: float) -> float:
-        """θ: the hitch-angle sensor while fresh; without it θ̇ = r2 − r1, integrated."""
-        if t - art.time <= 0.05 and math.isfinite(art.value):
+        """θ: the hitch-angle sensor while fresh; without it θ̇ = r2 − r1, integrated; when
+        the checks find it wrong, their filter's θ (the yaw rates' integral since)."""
+        if not self.checks.articulation_ok:
+            self._theta = self.checks.theta
+        elif t - art.time <= 0.05 and math.isfinite(art.value):
             self._theta = art.value
         elif math.isfinite(r1) and math.isfinite(r2):
             self._theta += (r2 - r1) * dt
         return self._theta
+
+    def _trust(self, t: float, sig: Mapping[str, Signal]) -> tuple[bool, bool, bool, bool]:
+        """(learn tractor, learn trailer, tractor springs, trailer springs): whether each
+        unit's yaw rate and wheels are fresh and not found erratic, so that biases may be
+        learned from them (a yaw rate held through a gap, or frozen, in a curve would
+        teach the roll estimator that the whole lateral acceleration is the
+        accelerometer's bias), and whether its bellows are (else the roll is γ·a_y). A
+        unit whose bellows have not all come yet keeps the springs' path (its moment is
+        NaN): nothing to fall back from."""
+        suspect = self.checks.suspect_bits
+        out = []
+        for inputs, bits in zip(_LEARN_INPUTS, _LEARN_BITS, strict=True):
+            # Never seen is not lost: the estimate is not valid yet, and learns as it did.
+            out.append(not suspect & bits and all(
+                t - x <= STALE_PERIODS * period or x == -math.inf
+                for x, period in ((sig.get(n, _NO_SIGNAL).time, period) for n, period in inputs)))
+        for names, period, bits in zip(self._spring_inputs, (GROUPS["ASC4"][1], GROUPS["TRLR_SUSP1"][1]),
+                                       _SPRING_BITS, strict=True):
+            times = [sig.get(n, _NO_SIGNAL).time for n in names]
+            seen = all(math.isfinite(x) for x in times)
+            limit = STALE_PERIODS * period
+            out.append(not seen or (not suspect & bits and all(t - x <= limit for x in times)))
+        return out[0], out[1], out[2], out[3]
 
     def _roll_moments(self, bellows: list[float]) -> tuple[float, float]:
         """M_s of each unit's air springs from the ten bellow pressures (kPa): the sum of
@@ -325,7 +614,15 @@ class Estimator:
         """Step 4: (state, stale bits, per-output validity) of this cycle; ``out``: the
         outputs in ``_LAYOUT`` order (None when not ready)."""
         st = self.inputs
-        stale = st.stale_groups(t, _ALL_REQUIRED)
+        chk = self.checks
+        # A required signal sent as n/a goes stale like its group (plausibility.py); the
+        # groups with frames dropped for going back in time count as stale this cycle.
+        stale = st.stale_groups(t, _ALL_REQUIRED) | chk.missing_bits(t, st.signals, st.group_period)
+        stale |= chk.take_rejected()
+        # Groups with an erratic signal: their outputs are blanked and the state degraded
+        # (fault after 1 s for a core group) as if stale, but the stale field (TFE_STATUS)
+        # keeps to what is stale; DM1 names them (``erratic``).
+        blank = stale | chk.suspect_bits
         # Converged: the observer's residual, averaged over 0.2 s so that the inputs'
         # noise cancels, is small (a persistent residual means it has not caught up).
         small = False
@@ -341,7 +638,8 @@ class Estimator:
         # is the plausibility gates' business; an input gap or a fault clears it.
         if self.state in _UNCONVERGED_STATES or not ready:
             self._converged = False
-        if ready and small and self._differentiator_converged():
+        # The masses are judged against the bellows after LOAD_WARMUP: not valid before.
+        if ready and small and self._differentiator_converged() and chk.loads_judged:
             self._converged = True
         # A gate must fail for 0.1 s to count: a pothole spikes the wheel rows for a
         # cycle or two without the estimate being wrong.
@@ -350,10 +648,12 @@ class Estimator:
         elif self._implausible_since is None:
             self._implausible_since = t
         plausible = ready and (self._implausible_since is None or t - self._implausible_since < 0.1)
-        finite = out is not None and _fed_finite(stale, out)
-        level = self.validity.update(t, st.seen_all(), stale, self._converged, plausible, finite)
+        finite = out is not None and _fed_finite(blank, out)
+        # Masses that the bellows contradict make every force wrong: fault, nothing valid.
+        level = self.validity.update(t, st.seen_all(), blank, self._converged, plausible, finite,
+                                     chk.loads_ok)
         self.state = _STATES[level]
-        return self.state, stale, validity.outputs_valid(self.state, stale)
+        return self.state, stale, validity.outputs_valid(self.state, blank)
 
     def _plausible(self, forces: list[float], b: list[float]) -> bool:
         """Gates on what the observer did not use: the tractor's x balance (the row left
@@ -390,7 +690,34 @@ class Estimator:
 
 
 _NO_SIGNAL = Signal()  # what a never-seen input reads as: NaN, infinitely old (never mutated)
-#: The inputs ``step`` reads besides the velocities and the articulation angle, in the
+_isfinite = math.isfinite
+_VACUUM_KPA = -P_ATM / 1000.0  # gauge pressure of vacuum: bellows cannot read below it
+
+
+def _any_finite(values: Mapping[str, float]) -> bool:
+    return any(map(_isfinite, values.values()))
+
+
+def _arrived(st: InputState, group: str, t: float) -> None:
+    """``InputMap.update``'s bookkeeping of a frame with a number in it: the group's time
+    and the exponential average of its period."""
+    times = st.group_time
+    last = times.get(group)
+    if last is not None:
+        dt = t - last
+        if 0.0 < dt < 5.0:
+            periods = st.group_period
+            prev = periods.get(group, dt)
+            periods[group] = prev + 0.1 * (dt - prev)
+    times[group] = t
+
+
+def _signal(sigs: dict[str, Signal], name: str) -> Signal:
+    """A new input's Signal in ``InputState.signals``: made on its first finite value, as
+    ``InputState.set`` does (the handlers inline the rest of ``set``: it runs for every
+    signal of every frame)."""
+    s = sigs[name] = Signal()
+    return s#: The inputs ``step`` reads besides the velocities and the articulation angle, in the
 #: order it unpacks them; the ten bellows last.
 _STEP_INPUTS = ("steer_wheel_angle", "ay_sensor", "ax_sensor", "trailer_ay_sensor", "trailer_ax_sensor",
                 "brake_torque_front", "brake_torque_rear", "brake_torque_trailer", "gear_ratio",
@@ -402,6 +729,14 @@ _MAPPED_GROUPS = frozenset((*GROUPS, "CCVS1"))  # what InputMap takes (CCVS1: it
 _NO_LTR = (math.nan, math.nan)
 _GATE_TOL = GATE_TOL_X1.tolist()
 _ALL_REQUIRED: Mapping[str, bool] = {}
+#: What each unit's bias learning (roll, accelerometers) needs: its yaw rate and wheels
+#: (signal, its group's nominal cycle), fresh and not found erratic; then what each unit's
+#: roll from the springs needs: its bellows.
+_LEARN_INPUTS = ((("yaw_rate", GROUPS["VDC2"][1]), ("omega_front", GROUPS["HRW"][1])),
+                 (("trailer_yaw_rate", GROUPS["TRLR_DYN"][1]), ("omega_trailer", GROUPS["TRLR_WS"][1])))
+_LEARN_BITS = (1 << validity.BIT["VDC2"] | 1 << validity.BIT["HRW"],
+               1 << validity.BIT["TRLR_DYN"] | 1 << validity.BIT["TRLR_WS"])
+_SPRING_BITS = (1 << validity.BIT["ASC4"], 1 << validity.BIT["TRLR_SUSP1"] | 1 << validity.BIT["TRLR_SUSP2"])
 
 
 #: The names of ``_output_list``'s entries (OUTPUT_NAMES' order today; a dict's order
@@ -435,19 +770,33 @@ class AccelBias:
     slow pitch adds g·θ; both are slow. While no brake acts on the reference wheels
     (free rolling: r·ω̇ = u̇ within the tyres' small slip changes), the low-passed
     difference between the corrected accelerometer and r·ω̇ is that bias.
+
+    A difference beyond ``gate`` is no bias: garbage inputs (a burst of wrong wheel speeds
+    or accelerations) taught it tens of m/s², which took 20 s of clean driving to unlearn
+    with the estimate degraded all along (found by bench/fuzz_frames.py). On the bundled
+    drives the difference stays below 1.3 m/s² and the bias below 0.09 m/s²; ``limit``
+    (15 % of grade in g·θ, plus the sensor's offset) bounds what a long bad stretch can
+    teach it.
     """
 
-    def __init__(self, tau: float = 4.0, brake_limit: float = 50.0):
+    def __init__(self, tau: float = 4.0, brake_limit: float = 50.0, gate: float = 3.0, limit: float = 1.5):
         self.tau = tau
         self.brake_limit = brake_limit  # N m of brake torque on the reference wheels
+        self.gate = gate  # m/s²
+        self.limit = limit  # m/s²
         self.bias = 0.0
 
     def correct(self, a_sensor: float, a_wheels: float, brake_torque: float, dt: float) -> float:
-        if math.isfinite(a_sensor) and math.isfinite(a_wheels) and not (
-                math.isfinite(brake_torque) and brake_torque > self.brake_limit):
-            self.bias += (1.0 - math.exp(-dt / self.tau)) * ((a_sensor - a_wheels) - self.bias)
+        difference = a_sensor - a_wheels
+        braking = math.isfinite(brake_torque) and brake_torque > self.brake_limit
+        if abs(difference) < self.gate and not braking:
+            bias = self.bias + (1.0 - math.exp(-dt / self.tau)) * (difference - self.bias)
+            self.bias = -self.limit if bias < -self.limit else self.limit if bias > self.limit else bias
         return a_sensor - self.bias
 
 
+        # Bellows in doubt: the roll is then the roll gradient's γ·a_y, lagged as the body
+        # lags the lateral acceleration (without the lag, a lane change's fy_front is off
+        # by 14 % of its peak for half a second).
 def _zero_nan(x: float) -> float:
     return x if math.isfinite(x) else 0.0

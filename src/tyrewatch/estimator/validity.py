@@ -10,7 +10,11 @@ States (INTERFACE.md section 2): starting → converging → valid, and degraded
 - degraded: an input group is stale (no valid frame for three of its cycles) or a
   plausibility gate fails; the outputs that do not depend on it stay valid;
 - fault: a core group (VDC2, HRW, EEC1, TRLR_DYN) has been stale for ``fault_time``,
-  or the estimate is not finite.
+  the estimate is not finite, or the inputs contradict the configured vehicle.
+
+A group with a signal the plausibility checks find erratic counts as stale here (its
+outputs blanked, a core group's fault after ``fault_time``), though the TFE_STATUS stale
+field does not show it (DM1 names the signal).
 """
 
 from __future__ import annotations
@@ -69,7 +73,9 @@ class Validity:
         self._core_stale_since: float | None = None
 
     def update(self, t: float, seen_all: bool, stale_bits: int, converged: bool,
-               plausible: bool, finite: bool) -> int:
+               plausible: bool, finite: bool, consistent: bool = True) -> int:
+        """``consistent`` False: the inputs contradict the configured vehicle (its masses
+        against the bellows, plausibility.py), which no waiting mends: fault."""
         if stale_bits & CORE_BITS:
             self._core_stale_since = t if self._core_stale_since is None else self._core_stale_since
         else:
@@ -81,8 +87,8 @@ class Validity:
             self._healthy_since = None
         if not seen_all:
             self.state = 0
-        elif not finite or (self._core_stale_since is not None
-                            and t - self._core_stale_since >= self.fault_time):
+        elif not finite or not consistent or (self._core_stale_since is not None
+                                              and t - self._core_stale_since >= self.fault_time):
             self.state = 4
         elif stale_bits:
             self.state = 3

@@ -37,10 +37,18 @@ Claiming (J1939-81):
 * A contending claim for our address: the lower NAME wins. If ours is lower we defend
   (send our claim again). If not, an arbitrary-address-capable NAME claims the next
   address of the dynamic range 128-247, after the one lost, that no other node is seen to
-  hold (:attr:`~AddressClaimer.claims`); when there is none, or the NAME is not arbitrary
+  hold (:attr:`~AddressClaimer.claims`) or send from (:attr:`~AddressClaimer.heard`: a
+  node that sends without claiming, like the bundled scenarios' trailer sensor node at
+  0xA1, holds its address all the same); when there is none, or the NAME is not arbitrary
   address capable, it sends Cannot Claim (Address Claimed from the null address 254)
   after the pseudo-random 0-153 ms delay J1939-81 asks for, and goes silent.
 * A claim carrying our own NAME is our own frame (echoed, or in a replayed log): ignored.
+  From another address it is not: a second unit with our NAME (two tyrewatch with one
+  ``bus.name_identity``) or a forger; counted (``own_name_elsewhere``), and ignored.
+* Every claim of the address we hold by another NAME is counted (``contested``, then
+  ``defended`` or ``lost``), with the latest contender's NAME: J1939-81 makes us give
+  way to a lower NAME, so a node that imitates our claim with one takes the address
+  (and, claim after claim, every address we move to); the count shows it.
 * A Request (PGN 59904) for PGN 60928, to the global address or to ours, is answered
   with our claim, or with Cannot Claim (after the delay) when we hold no address.
 * ``transmit=False`` (``bus.transmit = false``): listen only, never a frame; the claims
@@ -50,6 +58,7 @@ Claiming (J1939-81):
 from __future__ import annotations
 
 import zlib
+from collections import Counter
 from dataclasses import dataclass
 from functools import total_ordering
 from typing import Any, NamedTuple
@@ -196,7 +205,12 @@ class AddressClaimer:
         #: Addresses never to move to although nobody claims them (a sensor node that
         #: sends without claiming, like the trailer node at bus.sensor_node_address).
         self.reserved: set[int] = set()
+        #: Source addresses of every frame received: never moved to either.
+        self.heard: set[int] = set()
         self.events: list[ClaimEvent] = []
+        #: contested / defended / lost / own_name_elsewhere (see the module docstring).
+        self.counters: Counter[str] = Counter()
+        self.last_contender: Name | None = None
         self._last_event: str | None = None
         self._send_from = float("inf")  # may_send from then on
         self._cannot_claim_at: float | None = None  # a Cannot Claim waiting for its delay
@@ -250,6 +264,9 @@ class AddressClaimer:
         if msg.is_error_frame or msg.is_remote_frame or not msg.is_extended_id:
             return []
         ident = parse_id(msg.arbitration_id)
+        # Moving onto an address a node sends from would make its frames look like ours to
+        # every receiver (and to tyrewatch.j1939.imitation).
+        self.heard.add(ident.source)
         data = bytes(msg.data)
         # Any destination: J1939-81 sends claims to the global address, but a claim answering
         # a request to one node takes our address all the same.
@@ -276,7 +293,9 @@ class AddressClaimer:
 
     def _on_claim(self, source: int, name: Name, t: float) -> list[can.Message]:
         if name == self.name:
-            return []  # our own claim
+            if self.transmit and source not in (self.address, NULL_ADDRESS):
+                self.counters["own_name_elsewhere"] += 1
+            return []  # our own claim (from elsewhere: not a claim we can contest by NAME)
         for address in [a for a, n in self.claims.items() if n == name]:
             del self.claims[address]  # a NAME holds one address: it moved or gave up
         if source in (NULL_ADDRESS, GLOBAL):
@@ -284,9 +303,13 @@ class AddressClaimer:
         if source != self.address or self.state not in ("claiming", "claimed"):
             self.claims[source] = name
             return []
+        self.counters["contested"] += 1
+        self.last_contender = name
         if self.name < name:
+            self.counters["defended"] += 1
             self._log(t, f"defended address 0x{source:02X} against NAME {name} (ours has priority)")
             return [address_claimed(self.name, source, t)]
+        self.counters["lost"] += 1
         self.claims[source] = name
         lost = f"lost address 0x{source:02X} to NAME {name}"
         if not self.name.arbitrary_address_capable:
@@ -328,7 +351,8 @@ class AddressClaimer:
         first = (lost - DYNAMIC_RANGE.start + 1) % n if lost in DYNAMIC_RANGE else 0
         for i in range(n):
             address = DYNAMIC_RANGE.start + (first + i) % n
-            if address not in self.claims and address not in self.reserved and address != lost:
+            if address not in self.claims and address not in self.reserved and address not in self.heard \
+                    and address != lost:
                 return address
         return None
 

@@ -49,6 +49,7 @@ clamped number would be a wrong value that looks valid. Reserved fields are all 
 from __future__ import annotations
 
 import math
+import struct
 from collections import Counter
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
@@ -241,7 +242,8 @@ class Decoded(NamedTuple):
     errors: tuple[str, ...] = ()
 
 
-# Counter keys of InputDecoder.counters (one per rejected frame, the first that applies).
+# Counter keys of InputDecoder.counters (one per rejected frame, the first that applies):
+# every frame given to ``decode`` is either accepted (``decoded``) or counted under one.
 REJECTIONS = (
     "error_frame",  # a CAN error frame
     "remote",  # a remote (RTR) frame
@@ -250,60 +252,141 @@ REJECTIONS = (
     "not_input",  # RQST, AC, DM1: in the DBC, handled elsewhere (network management)
     "own_output",  # a TFE_* group from our own address (our own frames echoed or replayed)
     "own_pgn_foreign_source",  # a TFE_* group from another address: someone else sends ours
-    "short_dlc",  # fewer data bytes than the group's length
+    "short_dlc",  # fewer data bytes than the group's length (by the DLC or by the data)
+    "bad_timestamp",  # not a finite number of seconds (replay counts the ones it skips here too)
     "wrong_source",  # a pinned group from another source address
     "conflicting_source",  # a second source for a group whose first source is in use
     "malformed",  # not a usable can.Message at all (decode still does not raise)
 )
 
-
-class _Plan(NamedTuple):
-    name: str
-    length: int
-    pinned: int | None
-    decode: Callable[[bytes | bytearray], tuple[dict[str, float], tuple[str, ...]]]
+_DecodeFn = Callable[[bytes | bytearray, float, int], Decoded]
 
 
-def _compile(group: GroupDef) -> Callable[[bytes | bytearray], tuple[dict[str, float], tuple[str, ...]]]:
-    """A function ``data -> (values, errors)`` for ``group``, specialised to its fields.
+def _unpacking(group: GroupDef) -> tuple[str, list[str]] | None:
+    """How to read the group's raw fields with one ``struct`` unpack: (format, the
+    expression of each field's raw value over the unpacked cells ``c0, c1, ...``), or None
+    when a field is neither a whole byte-aligned 8/16/32-bit cell nor inside one byte."""
+    cells: dict[int, tuple[int, str]] = {}  # first byte → (bytes, struct code)
+    exprs: list[tuple[int, int, int]] = []  # per field: (first byte of its cell, shift, length)
+    for s in group.signals:
+        first, last = s.start // 8, (s.start + s.length - 1) // 8
+        if s.start % 8 == 0 and s.length in (8, 16, 32):
+            cell = (s.length // 8, {8: "B", 16: "H", 32: "I"}[s.length])
+        elif first == last:
+            cell = (1, "B")
+        else:
+            return None
+        if cells.setdefault(first, cell) != cell:
+            return None  # a byte shared by a whole field and a part of one
+        exprs.append((first, s.start % 8, s.length))
+    fmt, name_of, at = "<", {}, 0
+    for first in sorted(cells):
+        size, code = cells[first]
+        if first < at:
+            return None  # cells overlap
+        fmt += "x" * (first - at) + code
+        name_of[first] = f"c{len(name_of)}"
+        at = first + size
+    if at > group.length:
+        return None
+    fmt += "x" * (group.length - at)
+    out = []
+    for first, shift, length in exprs:
+        c, size = name_of[first], cells[first][0]
+        if shift == 0 and length == 8 * size:
+            out.append(c)
+        elif shift + length == 8 * size:
+            out.append(f"({c} >> {shift})")
+        else:
+            mask = (1 << length) - 1
+            out.append(f"(({c} >> {shift}) & {mask})" if shift else f"({c} & {mask})")
+    return fmt, out
 
-    Generated once per group so that a frame costs one int.from_bytes, a shift and mask
-    and one comparison per field, with every constant inlined (3-5× faster than a loop
-    over a field table, and than cantools' decode).
+
+@lru_cache(maxsize=64)  # pure in the group's definition: one compile per group per process
+def _compile(group: GroupDef) -> _DecodeFn:
+    """A function ``(data, timestamp, can_id) -> Decoded`` for ``group``, specialised to
+    its fields; ``data`` is exactly the group's length.
+
+    Generated once per group so that a frame costs one ``struct`` unpack (or, for a
+    layout that has fields across byte boundaries, an int.from_bytes and a shift and mask
+    per field) and one comparison per field, with every constant inlined (3-5× faster than
+    a loop over a field table, and than cantools' decode; closures over field tables
+    measured 2-3× slower). Only numbers, a struct format and ``repr`` string literals
+    taken from the parsed DBC go into the source, so no DBC text can become code.
+
+    A frame whose every field is a number costs one test; otherwise each missing field's
+    value is NaN, and those in the J1939 error range are the NaN object ``_ERROR`` rather
+    than ``nan``, so the names of the fields in error are found by one search of the
+    values (in C) instead of a test per field.
     """
-    lines = ["def decode(data, _from=_from, nan=nan):", "    w = _from(data, 'little')"]
-    items, missing, errors = [], [], []
-    for i, s in enumerate(group.signals):
-        mask = (1 << s.length) - 1
-        lines.append(f"    r{i} = (w >> {s.start}) & {mask}" if s.start else f"    r{i} = w & {mask}")
+    unpacking = _unpacking(group)
+    lines = ["def decode(data, t, can_id, _from=_from, _unpack=_unpack, nan=nan, E=E, _new=_new, _D=_D):"]
+    if unpacking is not None:
+        fmt, raws = unpacking
+        cells = ", ".join(f"c{i}" for i in range(len(fmt) - 1 - fmt.count("x")))
+        lines.append(f"    {cells}, = _unpack(data)")
+    else:
+        fmt = ""
+        lines.append("    w = _from(data, 'little')")
+        raws = []
+        for i, s in enumerate(group.signals):
+            mask = (1 << s.length) - 1
+            lines.append(f"    r{i} = (w >> {s.start}) & {mask}" if s.start else f"    r{i} = w & {mask}")
+            raws.append(f"r{i}")
+    head = f"_D, ({group.name!r}, {group.pgn}, can_id & 255, (can_id >> 26) & 7, t"
+    exact, guarded, valid = [], [], []
+    for r, s in zip(raws, group.signals, strict=True):
         bad = _invalid_from(s.length, s.raw_max)
         if s.scale == 1.0 and s.offset == 0.0:
-            physical = f"float(r{i})"
+            physical = f"float({r})"
         elif s.offset == 0.0:
-            physical = f"r{i} * {s.scale!r}"
+            physical = f"{r} * {s.scale!r}"
         else:
-            physical = f"r{i} * {s.scale!r} + {s.offset!r}"
-        items.append(f"{s.name!r}: {physical} if r{i} < {bad} else nan")
-        missing.append(f"r{i} >= {bad}")
+            physical = f"{r} * {s.scale!r} + {s.offset!r}"
+        exact.append(f"{s.name!r}: {physical}")
         low, high = _error_range(s.length)
-        if high > low:
-            errors.append(f"    if {low} <= r{i} < {high}: e.append({s.name!r})")
-    lines.append("    v = {" + ", ".join(items) + "}")
-    lines.append("    if not (" + (" or ".join(missing) or "False") + "):")
-    lines.append("        return v, ()")
-    lines.append("    e = []")
-    lines += errors
-    lines.append("    return v, tuple(e)")
-    namespace: dict[str, Any] = {"_from": int.from_bytes, "nan": math.nan}
+        missing = f"(E if {low} <= {r} < {high} else nan)" if high > low else "nan"
+        guarded.append(f"{s.name!r}: {physical} if {r} < {bad} else {missing}")
+        valid.append(f"{r} < {bad}")
+    # Every field a number is the usual frame: one test, then no per-field conditionals.
+    lines.append("    if " + (" and ".join(valid) or "True") + ":")
+    lines.append(f"        return _new({head}, {{" + ", ".join(exact) + "}, ()))")
+    lines.append("    v = {" + ", ".join(guarded) + "}")
+    lines.append("    if E not in v.values():")
+    lines.append(f"        return _new({head}, v, ()))")
+    lines.append(f"    return _new({head}, v, tuple([k for k, x in v.items() if x is E])))")
+    namespace: dict[str, Any] = {"_from": int.from_bytes, "nan": math.nan, "E": _ERROR, "_new": tuple.__new__,
+                                 "_D": Decoded, "_unpack": struct.Struct(fmt).unpack if fmt else None}
     exec(compile("\n".join(lines), f"<j1939 decode {group.name}>", "exec"), namespace)
     return namespace["decode"]
+
+
+#: The value of a field in the J1939 error range: NaN like every missing field, but this
+#: one object, so that ``_compile``'s functions find such fields by identity.
+_ERROR = float("nan")
+
+
+class _Route:
+    """One input group's decoding and source state (one per PGN, mutable: the decoder's
+    per-frame path touches only this object, no dict of its own)."""
+
+    __slots__ = ("accepted", "active", "decode", "ids", "last", "length", "name", "pgn", "pinned")
+
+    def __init__(self, name: str, pgn: int, length: int, pinned: int | None, decode: _DecodeFn) -> None:
+        self.name, self.pgn, self.length, self.pinned, self.decode = name, pgn, length, pinned, decode
+        self.active: int | None = pinned  # the source accepted: the pinned one, or the first seen
+        self.last = -math.inf  # timestamp of the last frame accepted
+        self.accepted = 0
+        self.ids: set[int] = set()  # identifiers of this group in InputDecoder._by_id
 
 
 class InputDecoder:
     """Decodes the input groups of INTERFACE.md section 1 from ``can.Message`` frames.
 
     ``decode`` never raises for any frame: a frame it does not accept returns None and
-    increments one key of :attr:`counters` (see ``REJECTIONS``). Diagnostics:
+    increments one key of :attr:`counters` (see ``REJECTIONS``), so the frames given to
+    it are ``sum(decoded.values()) + sum(counters.values())``. Diagnostics:
     ``counters`` (rejections), ``decoded`` (accepted frames per group name),
     ``seen_sources`` (every source address seen per input PGN, accepted or not) and
     ``active_sources`` (the source in use per PGN).
@@ -311,6 +394,10 @@ class InputDecoder:
     ``pinned_sources``: group name → the only source address accepted for it.
     ``own_address``: tyrewatch's current address (TFE_* frames from it are its own);
     assign a new one after an address claim.
+
+    A frame's DLC and its data must agree on the group's length: the shorter of the two is
+    what the frame holds (a DLC longer than the data has no bytes behind it, data longer
+    than the DLC is not part of the frame). Longer frames are cut to the group's length.
     """
 
     def __init__(self, pinned_sources: Mapping[str, int] | None = None, own_address: int | None = 0xA0,
@@ -322,17 +409,18 @@ class InputDecoder:
         self.counters: Counter[str] = Counter()
         self.seen_sources: dict[int, set[int]] = {}
         self.active_sources: dict[int, int] = {}
-        self._last_active: dict[int, float] = {}
         pinned = dict(pinned_sources or {})
         names = tuple(groups)
         for name in pinned:
             if name not in names:
                 raise ValueError(f"pinned_sources: {name!r} is not an input group ({', '.join(names)})")
-        self._plans: dict[int, _Plan] = {}
+        self._plans: dict[int, _Route] = {}
         for name in names:
             g = self.db.group(name)
-            self._plans[g.pgn] = _Plan(name, g.length, pinned.get(name), _compile(g))
-        self._accepted: dict[int, int] = dict.fromkeys(self._plans, 0)
+            self._plans[g.pgn] = _Route(name, g.pgn, g.length, pinned.get(name), _compile(g))
+        # Identifier → its group, for identifiers once accepted: the per-frame path is one
+        # lookup and the checks that the frame is still what was accepted then.
+        self._by_id: dict[int, _Route] = {}
         self._own = {self.db.group(n).pgn for n in (*OUTPUT_GROUPS, STATUS_GROUP)}
 
     @classmethod
@@ -346,65 +434,92 @@ class InputDecoder:
     def reset(self) -> None:
         """Forget the sources in use and every counter."""
         self.counters.clear()
-        self._accepted = dict.fromkeys(self._plans, 0)
+        for route in self._plans.values():
+            route.active, route.last, route.accepted = route.pinned, -math.inf, 0
+            route.ids.clear()
+        self._by_id.clear()
         self.seen_sources.clear()
         self.active_sources.clear()
-        self._last_active.clear()
 
     def decode(self, msg: can.Message) -> Decoded | None:
         """The decoded input group in ``msg``, or None (and one counter incremented)."""
         try:
-            if msg.is_error_frame or msg.is_remote_frame or not msg.is_extended_id:
-                return self._reject_frame(msg)
             can_id = msg.arbitration_id
-            pgn = (can_id >> 8) & (0x3FF00 if (can_id >> 16) & 0xFF < 240 else 0x3FFFF)
-            plan = self._plans.get(pgn)
-            if plan is None or can_id > 0x1FFFFFFF:
-                return self._reject_pgn(pgn, can_id & 0xFF, can_id)
-            source = can_id & 0xFF
-            seen = self.seen_sources.get(pgn)
-            if seen is None:
-                self.seen_sources[pgn] = {source}
-            elif source not in seen:
-                seen.add(source)
+            route = self._by_id.get(can_id)
+            # An identifier accepted before (its source still the one in use: a change of
+            # source drops the old one's), of the group's length, in a data frame with a
+            # usable time: everything else takes the full path.
+            if route is None or msg.is_error_frame or msg.is_remote_frame or not msg.is_extended_id:
+                return self._decode_new(msg)
             data = msg.data
-            if len(data) != plan.length:
-                if len(data) < plan.length:
-                    self.counters["short_dlc"] += 1
-                    return None
-                data = data[:plan.length]
+            length = route.length
+            if len(data) != length or msg.dlc != length:
+                return self._decode_new(msg)
             timestamp = msg.timestamp
-            if plan.pinned is None:
-                if self.active_sources.get(pgn, source) != source:
-                    if not self._take_over(pgn, source, timestamp):
-                        self.counters["conflicting_source"] += 1
-                        return None
-                else:
-                    self.active_sources[pgn] = source
-            elif source != plan.pinned:
-                self.counters["wrong_source"] += 1
-                return None
-            self._last_active[pgn] = timestamp
-            self._accepted[pgn] += 1
-            values, errors = plan.decode(data)
-            return Decoded(plan.name, pgn, source, (can_id >> 26) & 7, timestamp, values, errors)
+            if not _isfinite(timestamp):
+                return self._decode_new(msg)
+            d = route.decode(data, timestamp, can_id)  # first: if it raises, nothing was counted
+            route.last = timestamp
+            route.accepted += 1
+            return d
         except Exception:  # not a usable can.Message at all: still never raise
             self.counters["malformed"] += 1
             return None
 
+    def _decode_new(self, msg: can.Message) -> Decoded | None:
+        """Every check, in the order of ``REJECTIONS``; remembers an accepted identifier."""
+        if msg.is_error_frame or msg.is_remote_frame or not msg.is_extended_id:
+            return self._reject_frame(msg)
+        can_id = msg.arbitration_id
+        if not 0 <= can_id <= 0x1FFFFFFF:
+            self.counters["standard_id"] += 1  # not a 29-bit identifier either
+            return None
+        pgn = (can_id >> 8) & (0x3FF00 if (can_id >> 16) & 0xFF < 240 else 0x3FFFF)
+        route = self._plans.get(pgn)
+        source = can_id & 0xFF
+        if route is None:
+            return self._reject_pgn(pgn, source)
+        seen = self.seen_sources.get(pgn)
+        if seen is None:
+            self.seen_sources[pgn] = {source}
+        elif source not in seen:
+            seen.add(source)
+        data = msg.data
+        size = min(len(data), msg.dlc)
+        if size < route.length:
+            self.counters["short_dlc"] += 1
+            return None
+        timestamp = msg.timestamp
+        if not _isfinite(timestamp):
+            self.counters["bad_timestamp"] += 1
+            return None
+        if route.pinned is not None:
+            if source != route.pinned:
+                self.counters["wrong_source"] += 1
+                return None
+        elif route.active not in (None, source) and not self._may_take_over(route, timestamp):
+            self.counters["conflicting_source"] += 1
+            return None
+        d = route.decode(data if len(data) == route.length else data[:route.length], timestamp, can_id)
+        if route.active != source:  # the group's first source, or one taking over a silent one
+            self._use_source(route, source)
+        self._by_id[can_id] = route
+        route.ids.add(can_id)
+        route.last = timestamp
+        route.accepted += 1
+        return d
+
     @property
     def decoded(self) -> Counter[str]:
         """Accepted frames per group name (a new Counter each time)."""
-        return Counter({self._plans[pgn].name: n for pgn, n in self._accepted.items() if n})
+        return Counter({r.name: r.accepted for r in self._plans.values() if r.accepted})
 
     def _reject_frame(self, msg: can.Message) -> None:
         key = "error_frame" if msg.is_error_frame else "remote" if msg.is_remote_frame else "standard_id"
         self.counters[key] += 1
 
-    def _reject_pgn(self, pgn: int, source: int, can_id: int) -> None:
-        if can_id > 0x1FFFFFFF or can_id < 0:
-            key = "standard_id"  # not a 29-bit identifier either
-        elif pgn in self._own:
+    def _reject_pgn(self, pgn: int, source: int) -> None:
+        if pgn in self._own:
             key = "own_output" if source == self.own_address else "own_pgn_foreign_source"
         elif pgn in self.db.by_pgn:
             key = "not_input"
@@ -412,13 +527,21 @@ class InputDecoder:
             key = "unknown_pgn"
         self.counters[key] += 1
 
-    def _take_over(self, pgn: int, source: int, timestamp: float) -> bool:
-        """Whether ``source`` replaces the silent source in use for ``pgn``."""
+    def _may_take_over(self, route: _Route, timestamp: float) -> bool:
+        """Whether another source may replace the one in use for ``route`` (silent for
+        ``source_timeout``)."""
         timeout = self.source_timeout
-        if timeout is None or not timestamp - self._last_active[pgn] > timeout:
-            return False
-        self.active_sources[pgn] = source
-        return True
+        return timeout is not None and timestamp - route.last > timeout
+
+    def _use_source(self, route: _Route, source: int) -> None:
+        route.active = self.active_sources[route.pgn] = source
+        # The old source's identifiers must take the full path again (conflicting_source).
+        for can_id in route.ids:
+            del self._by_id[can_id]
+        route.ids.clear()
+
+
+_isfinite = math.isfinite
 
 
 # ------------------------------------------------------------------------- encoding

@@ -75,9 +75,14 @@ class J1939Node:
         return self.outbox.due(t)
 
     def diagnostics(self) -> dict[str, Any]:
-        return {"address": self.address, "claim_state": self.claimer.state,
-                "claims_seen": {f"0x{a:02X}": str(n) for a, n in sorted(self.claimer.claims.items())},
-                "active_dtcs": self.dm1_source.active_count()}
+        c = self.claimer
+        return {"address": self.address, "claim_state": c.state,
+                "claims_seen": {f"0x{a:02X}": str(n) for a, n in sorted(c.claims.items())},
+                "active_dtcs": self.dm1_source.active_count(),
+                # claims that imitate ours: of our address by another NAME, of our NAME elsewhere
+                "claim_contests": {k: c.counters[k] for k in ("contested", "defended", "lost",
+                                                              "own_name_elsewhere")},
+                "last_contender": None if c.last_contender is None else str(c.last_contender)}
 
     def _events(self, frames: list[can.Message]) -> list[can.Message]:
         for event in self.claimer.pop_events():

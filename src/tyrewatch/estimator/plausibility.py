@@ -1,0 +1,593 @@
+"""Plausibility: inputs that arrive on time, in range, with no error code, and are wrong.
+
+A frozen gyro keeps sending its last reading, a transducer drifts, a second ECU sends a
+group with other numbers, a receiver's clock steps back: no input goes stale, so the
+gates of ``core`` (staleness, the observer's residual, the tractor's x balance) pass and
+the estimate is computed from it and called valid. The fault campaign
+(``bench/fault_campaign.py``, docs/reliability.md) measured exactly that. These checks
+compare the inputs with each other where the physics ties them, and name the signal
+that disagrees (``erratic``: for DM1, FMI 2 *data erratic*). Each check, and why it holds
+(fault-free figures: the five bundled scenarios):
+
+- **time**: a group's frames must not go back in time (a clock stepped back, a log
+  spliced). Such a frame is dropped: its sample would be filed at a time that has
+  passed, and the differentiator would see the vehicle's state jump. The group's frames
+  are used again once newer than the last one accepted; the checks restart and judge
+  nothing for ``RESTART_QUIET`` (the groups resume one by one), the estimate converges
+  again (``core``: the groups count as stale for that cycle).
+- **missing**: a signal the estimator needs, sent as n/a (or in error) in a group that
+  still arrives, goes stale exactly like a group that stops (``inputs.py`` keeps its
+  last value, so without this its group looked fresh and the held value was used).
+- **stuck**: a noisy analog signal (gyros, lateral accelerations, articulation, bellow
+  pressures, wheel speeds) that repeats one raw value for ``STUCK_S`` while the truck
+  moves. The simulator's sensors never repeat one for more than 3 samples; a real
+  sensor's noise is above these fields' resolution too (1/8192 rad/s, 1/2048 m/s²,
+  0.1 kPa, 1/256 km/h). Steering, brakes, torque and gear may legitimately hold still.
+- **noise**: the RMS of a gyro's or wheel speed's second difference is √6 × its white
+  noise (the motion's own share is 100× smaller at these rates); ``NOISE_LIMIT`` and
+  ``WHEEL_NOISE_LIMIT`` are 3× the simulated sensors'.
+- **yaw rates against the wheels**: a non-driven axle's wheels roll at u ∓ r·track/2
+  whatever its lateral slip, so (v_right − v_left)/track is the unit's yaw rate (over
+  cos δ on the steered front axle). The tractor is checked against its front axle (the
+  drive axle's differential lets its wheels' difference read ≈ 0.8 r in the simulator),
+  the trailer against its first two axles; the residual, low-passed over ``YAW_TAU``, is
+  ≤ 0.007 rad/s fault-free, the limit ``YAW_LIMIT`` + ``YAW_SHARE``·|r|. Not while
+  braking or accelerating hard (|a_x| > ``SLIP_AX``: the left and right wheels' brake
+  slip differ in a curve, 0.04-0.1 rad/s at 2.5 m/s² in brake_turn). Real tyres' radii
+  differ left to right: 0.3 % is 0.025 rad/s at 60 km/h, so a truck with worse needs
+  the per-axle offset learning an ESC does (not done here).
+- **wheel speeds against each other**: each of the eight, corrected by its unit's yaw
+  rate for its side, against their median: ≤ 0.9 km/h fault-free (braking in a curve).
+  A wheel found wrong is left out of its axle's speed (the other wheel of the axle
+  carries it) rather than blanking the estimate.
+- **articulation against the yaw rates**: θ̇ = r2 − r1. A complementary filter
+  integrates the yaw rates and is pulled towards the sensor with ``THETA_TAU``; its
+  distance from the sensor is the check (≤ 0.01 rad fault-free). A constant offset is
+  not observable that way, and costs little (the campaign measures it). A failed sensor
+  is not a failed estimate: θ is then integrated from the yaw rates, as without one.
+- **trailer bellows against each other**: a trailer's axles on one side share their air
+  (one levelling valve per side), so each pressure follows its siblings'; over 2 s the
+  fault-free deviation is ≤ 40 kPa, on the rough road. The tractor has one bellow per
+  side and axle, nothing to compare with: a tractor bellow's offset is not found.
+- **configured masses against the bellows**: each tractor axle's and the trailer
+  group's load, Σ p·A + the axles' own weight, averaged over ``LOAD_TAU`` while not
+  braking, must be within ``LOAD_TOLERANCE`` of the static load the config implies
+  (fault-free within 4 %, the rough road included). Wrong masses make every force wrong:
+  a mismatch is a fault (validity.py), and the ratios are in the estimate's diagnostics.
+
+A finding is held for ``HOLD_S`` after its condition clears, so that an intermittent
+fault does not make the state flicker, and it stands while its check cannot judge
+(standing, crawling, braking hard): only a passing check clears it.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+from tyrewatch.estimator.inputs import GROUPS, KMH, STALE_PERIODS, Signal
+from tyrewatch.estimator.validity import BIT
+
+STUCK_S = 0.5  # s of one repeated raw value (and ≥ STUCK_SAMPLES samples)
+STUCK_SAMPLES = 10
+MOVING = 5.0 / 3.6  # m/s: below this a sensor may rest (and the wheel speeds read ~0)
+CHECK_SPEED = 15.0 / 3.6  # m/s: the yaw-rate check needs wheel speeds well above their floor
+YAW_TAU = 0.2  # s, low-pass of the yaw-rate residuals (fault-free ≤ 0.005 rad/s after it)
+YAW_LIMIT = 0.015  # rad/s, + YAW_SHARE of |r|: 2× the worst fault-free residual (0.007)
+YAW_SHARE = 0.05
+NOISE_LIMIT = 0.015  # rad/s, RMS of a gyro's 2nd difference: 3× the simulated √6 × 0.002
+NOISE_A = 1.0 / 50  # per sample: a 0.5 s average of a 10 ms gyro
+NOISE_GAP = 0.025  # s: samples further apart than this (two lost) are not consecutive
+SLIP_AX = 1.0  # m/s²: harder braking or traction suspends the yaw-rate check
+SLIP_HOLD = 0.5  # s it stays suspended after (the slip differences settle)
+WHEEL_NOISE_LIMIT = 0.25  # km/h, RMS of a wheel speed's 2nd difference: 3.4× the simulated √6 × 0.03
+WHEEL_NOISE_A = 1.0 / 25  # per sample: a 0.5 s average of a 20 ms wheel speed
+WHEEL_TAU = 0.2  # s
+WHEEL_LIMIT = 1.5  # km/h, + WHEEL_SHARE of the speed
+WHEEL_SHARE = 0.02
+THETA_TAU = 2.0  # s: the complementary filter's pull towards the hitch-angle sensor
+THETA_LIMIT = 0.03  # rad (fault-free ≤ 0.01)
+SIBLING_TAU = 2.0  # s
+SIBLING_LIMIT = 60.0  # kPa (fault-free ≤ 40)
+LOAD_TAU = 3.0  # s
+LOAD_WARMUP = 0.3  # s of bellow data before the loads are judged: no later than the estimate converges
+LOAD_TOLERANCE = 0.10  # share of the static load
+LOAD_HYSTERESIS = 0.8  # once out, back in only within this share of the tolerance
+HOLD_S = 1.0  # s a finding is held after its condition clears
+RESTART_QUIET = 0.2  # s without judging after frames went back in time (10 of the slowest 20 ms groups)
+FRESH_S = 0.06  # s: a sample older than this (three 20 ms cycles) is not compared
+G = 9.81
+
+#: The signals each group must carry for the estimate (InputState names); the bellows are
+#: added per configured axle. The articulation angle is optional (INTERFACE.md §1).
+REQUIRED: dict[str, tuple[str, ...]] = {
+    "VDC2": ("steer_wheel_angle", "yaw_rate", "ay_sensor", "ax_sensor"),
+    "HRW": ("omega_front", "omega_rear"),
+    "EEC1": ("engine_torque_pct",),
+    "ETC2": ("gear_ratio",),
+    "EBC3": ("brake_torque_front", "brake_torque_rear"),
+    "ASC4": (),
+    "TRLR_DYN": ("trailer_yaw_rate", "trailer_ay_sensor", "trailer_ax_sensor"),
+    "TRLR_WS": ("omega_trailer",),
+    "TRLR_SUSP1": (),
+    "TRLR_SUSP2": ("brake_torque_trailer",),
+}
+#: Bellow k (InputState ``bellow_k``) → (its group, its DBC signal).
+BELLOWS = (
+    ("ASC4", "BellowPressFrontAxleLeft"), ("ASC4", "BellowPressFrontAxleRight"),
+    ("ASC4", "BellowPressRearAxleLeft"), ("ASC4", "BellowPressRearAxleRight"),
+    ("TRLR_SUSP1", "Axle1LeftBellowPressure"), ("TRLR_SUSP1", "Axle1RightBellowPressure"),
+    ("TRLR_SUSP1", "Axle2LeftBellowPressure"), ("TRLR_SUSP1", "Axle2RightBellowPressure"),
+    ("TRLR_SUSP2", "Axle3LeftBellowPressure"), ("TRLR_SUSP2", "Axle3RightBellowPressure"),
+)
+#: Signals judged by the stuck check: InputState name → (group, DBC signal).
+STUCK_SIGNALS: dict[str, tuple[str, str]] = {
+    "yaw_rate": ("VDC2", "YawRate"), "ay_sensor": ("VDC2", "LateralAcceleration"),
+    "trailer_yaw_rate": ("TRLR_DYN", "TrailerYawRate"),
+    "trailer_ay_sensor": ("TRLR_DYN", "TrailerLateralAcceleration"),
+    "trailer_ax_sensor": ("TRLR_DYN", "TrailerLongitudinalAcceleration"),
+    "articulation": ("TRLR_DYN", "ArticulationAngle"),
+}
+#: The eight wheel speeds in ``accept``'s order: HRW's four, then TRLR_WS's four.
+WHEELS = (("HRW", "FrontAxleLeftWheelSpeed"), ("HRW", "FrontAxleRightWheelSpeed"),
+          ("HRW", "RearAxleLeftWheelSpeed"), ("HRW", "RearAxleRightWheelSpeed"),
+          ("TRLR_WS", "Axle1LeftWheelSpeed"), ("TRLR_WS", "Axle1RightWheelSpeed"),
+          ("TRLR_WS", "Axle2LeftWheelSpeed"), ("TRLR_WS", "Axle2RightWheelSpeed"))
+ARTICULATION = ("TRLR_DYN", "ArticulationAngle")
+TRACTOR_YAW = ("VDC2", "YawRate")
+TRAILER_YAW = ("TRLR_DYN", "TrailerYawRate")
+#: The bit that masks the outputs a finding in a group's signal makes wrong. A trailer
+#: bellow, also axle 3's of TRLR_SUSP2, takes TRLR_SUSP1's: only the trailer's wheel
+#: loads, not the longitudinal forces TRLR_SUSP2's brake pressure feeds.
+MASK_BIT = {**BIT, "TRLR_SUSP2": BIT["TRLR_SUSP1"]}
+
+_NO_SIGNAL = Signal()
+_NAN = math.nan
+
+
+class Plausibility:
+    """The checks of one estimator: ``accept`` every frame, ``update`` every cycle.
+
+    ``axles``: the configured axles front to rear (``core.AxleParams``: name, unit,
+    track, mass, bellow_area); ``static_loads``: the static tyre loads (N) of the front
+    axle, the drive axle and the trailer's axles together, as the config implies them.
+    """
+
+    def __init__(self, axles: Sequence[Any], wheel_radius: float, trailer_wheel_radius: float,
+                 steering_ratio: float, static_loads: tuple[float, float, float]) -> None:
+        self.rw, self.rwt = wheel_radius, trailer_wheel_radius
+        self.steering_ratio = steering_ratio
+        by_name = {a.name: a for a in axles}
+        self._half_track = [by_name[n].track / 2 if n in by_name else 1.0
+                            for n in ("front", "front", "rear", "rear",
+                                      "trailer1", "trailer1", "trailer2", "trailer2")]
+        self._track_front = by_name["front"].track if "front" in by_name else math.nan
+        self._tracks_trailer = tuple(by_name[n].track if n in by_name else math.nan
+                                     for n in ("trailer1", "trailer2"))
+        n_bellows = 2 * len(axles)
+        self.required = {g: (*names, *(f"bellow_{k}" for k in range(n_bellows) if BELLOWS[k][0] == g))
+                         for g, names in REQUIRED.items()}
+        self._required_list = tuple((g, bit, GROUPS[g][1], self.required[g]) for g, bit in BIT.items())
+        self._stuck_names = (*STUCK_SIGNALS, *(f"bellow_{k}" for k in range(n_bellows)))
+        self._stuck_ids = {**STUCK_SIGNALS, **{f"bellow_{k}": BELLOWS[k] for k in range(n_bellows)}}
+        self._stuck: dict[str, list[float]] = {n: [_NAN, -1.0, -math.inf, 0.0] for n in self._stuck_names}
+        # Trailer bellows per side: indices into the ten, for the sibling check.
+        trailer = [i for i, a in enumerate(axles) if a.unit == 1 or a.unit == "trailer"]
+        self._siblings = tuple(tuple(2 * i + side for i in trailer) for side in (0, 1))
+        self._sibling_lp = {k: 0.0 for side in self._siblings for k in side}
+        # Loads: (bellows, area, axles' own weight, static load) of front, rear, trailer group.
+        groups = ([i for i, a in enumerate(axles) if a.name == "front"],
+                  [i for i, a in enumerate(axles) if a.name == "rear"], trailer)
+        self._load_terms = tuple(
+            (tuple((f"bellow_{2 * i}", f"bellow_{2 * i + 1}", axles[i].bellow_area * 1000.0) for i in idx),
+             sum(axles[i].mass for i in idx) * G, static)
+            for idx, static in zip(groups, static_loads, strict=True) if idx and static > 0)
+        self.load_ratio = [_NAN] * len(self._load_terms)
+        self._load_n = [0] * len(self._load_terms)
+        self.loads_judged = False
+        # The frames' side.
+        self._last_time: dict[str, float] = {}
+        self._rejected_bits = 0
+        self.rejected_frames = 0  # frames dropped for going back in time
+        self.wheels = [_NAN] * 8  # km/h, the latest of each
+        self._wheel_time = [-math.inf, -math.inf]  # of HRW's and TRLR_WS's latest
+        self._wheel_lp = [0.0] * 8
+        self._wheel_runs = [[-math.inf, 0] for _ in range(8)]
+        self._wheel_noise = [0.0] * 8  # mean square of each wheel speed's 2nd difference, (km/h)²
+        self._wheel_prev = [_NAN] * 8  # the sample before the latest
+        self._bad_wheels: set[int] = set()
+        # The cycles' side.
+        self._res = [0.0, 0.0]  # yaw residuals (tractor, trailer), rad/s
+        # Per gyro: [mean square of the 2nd difference, last value, the one before, its
+        # count, samples in a row, its time]
+        self._noise: list[list[float]] = [[0.0, _NAN, _NAN, -1, 0, -math.inf] for _ in range(2)]
+        self._res_live = [False, False]
+        self._slip_until = -math.inf
+        self._quiet_until = -math.inf
+        self.theta = _NAN  # θ while the hitch-angle sensor is found wrong (the yaw rates' integral)
+        self._theta_free = False  # self.theta integrates the yaw rates alone
+        self._theta_check = _NAN  # the check's complementary filter
+        self._until: dict[tuple[str, str], float] = {}  # finding → held until
+        self.erratic: frozenset[tuple[str, str]] = frozenset()
+        self.suspect_bits = 0
+        self.articulation_ok = True
+        self.loads_ok = True
+        self.excluded: frozenset[int] = frozenset()  # wheel indices left out of their axle's speed
+
+    # ------------------------------------------------------------------ frames
+    def accept(self, t: float, group: str, values: Mapping[str, float]) -> bool:
+        """Whether the estimator may use this frame (False: it goes back in time)."""
+        last = self._last_time.get(group)
+        if last is not None and t < last:
+            self.rejected_frames += 1
+            self._rejected_bits |= 1 << BIT[group] if group in BIT else 0
+            return False
+        self._last_time[group] = t
+        if group == "HRW":
+            g = values.get
+            self._wheel_frame(0, t, (g("FrontAxleLeftWheelSpeed", _NAN), g("FrontAxleRightWheelSpeed", _NAN),
+                                     g("RearAxleLeftWheelSpeed", _NAN), g("RearAxleRightWheelSpeed", _NAN)))
+        elif group == "TRLR_WS":
+            g = values.get
+            self._wheel_frame(1, t, (g("Axle1LeftWheelSpeed", _NAN), g("Axle1RightWheelSpeed", _NAN),
+                                     g("Axle2LeftWheelSpeed", _NAN), g("Axle2RightWheelSpeed", _NAN)))
+        return True
+
+    def _wheel_frame(self, k: int, t: float, speeds: tuple[float, float, float, float]) -> None:
+        """Four wheel speeds of one frame (k 0: HRW, 1: TRLR_WS), and their stuck runs: a
+        wheel speed at 1/256 km/h resolution does not repeat while the truck moves."""
+        w, runs, noise, prev = self.wheels, self._wheel_runs, self._wheel_noise, self._wheel_prev
+        for j, x in enumerate(speeds):
+            i = 4 * k + j
+            run = runs[i]  # [since (s), samples]
+            if x == w[i] and x > MOVING / KMH:
+                run[1] += 1
+            else:
+                run[0], run[1] = t, 0
+            # Noise: as the gyros' (second difference); a 20 ms wheel speed's own motion
+            # there is ≤ 0.01 km/h even braking at 5 m/s².
+            d2 = x - 2.0 * w[i] + prev[i]
+            if math.isfinite(d2):
+                noise[i] += WHEEL_NOISE_A * (d2 * d2 - noise[i])
+            prev[i] = w[i]
+            w[i] = x
+        self._wheel_time[k] = t
+
+    def take_rejected(self) -> int:
+        """Stale-field bits of the groups with frames dropped since the last call."""
+        bits, self._rejected_bits = self._rejected_bits, 0
+        return bits
+
+    # ------------------------------------------------------------------ cycles
+    def missing_bits(self, t: float, signals: Mapping[str, Signal], group_period: Mapping[str, float]) -> int:
+        """Stale-field bits of the groups a required signal of which has had no valid
+        value for three of the group's cycles (n/a or in error while the group arrives)."""
+        bits = 0
+        get = signals.get
+        for g, bit, nominal, names in self._required_list:
+            limit = STALE_PERIODS * group_period.get(g, nominal)
+            for n in names:
+                if t - get(n, _NO_SIGNAL).time > limit:
+                    bits |= 1 << bit
+                    break
+        return bits
+
+    def update(self, t: float, dt: float, signals: Mapping[str, Signal]) -> None:
+        """Run the checks on this cycle's inputs (before the estimator reads them: a wheel
+        found erratic is taken out of its axle's speed here)."""
+        found: list[tuple[str, str]] = []
+        if self._rejected_bits:
+            self._restart(t)
+        if t < self._quiet_until:
+            # Right after frames went back in time, each group resumes with its first frame
+            # newer than its last: for a few cycles some groups' latest samples are from
+            # before the jump and some from after, and comparing them finds nonsense.
+            self.erratic = self._held(t)
+            for f in self.erratic:
+                self._until[f] = max(self._until[f], t + HOLD_S)
+            return
+        # Only fresh samples are compared: a group in a gap keeps its last values, and
+        # its staleness is the stale gate's business, not an erratic sensor.
+        for k, wt in enumerate(self._wheel_time):
+            if t - wt > FRESH_S:
+                self.wheels[4 * k:4 * k + 4] = _NAN4
+        speed = self._speed()
+        moving = speed > MOVING
+        r1 = _fresh(signals, "yaw_rate", t)
+        r2 = _fresh(signals, "trailer_yaw_rate", t)
+        ax = _fresh(signals, "ax_sensor", t)
+        if math.isfinite(ax) and abs(ax) > SLIP_AX:
+            self._slip_until = t + SLIP_HOLD
+        before = self._held(t)
+        # A finding is cleared only by its check passing: while a check cannot judge
+        # (standing, crawling, braking hard) its last verdict stands.
+        if not speed > CHECK_SPEED:
+            found.extend(before)
+        self._check_stuck(t, signals, moving, found)
+        self._check_noise(signals, found)
+        self._check_wheels(dt, speed, r1, r2, found)
+        self._exclude_wheels(signals, found)
+        if speed > CHECK_SPEED and t >= self._slip_until:
+            self._check_yaw(t, dt, signals, r1, r2, found)
+        else:
+            self._res_live = [False, False]
+            found.extend(f for f in (TRACTOR_YAW, TRAILER_YAW) if f in before)
+        gyros_ok = TRACTOR_YAW not in before and TRAILER_YAW not in before and \
+            TRACTOR_YAW not in found and TRAILER_YAW not in found
+        if not self._check_articulation(t, dt, signals.get("articulation", _NO_SIGNAL), r1, r2, gyros_ok,
+                                        found) and ARTICULATION in before:
+            found.append(ARTICULATION)
+        self._check_siblings(t, dt, signals, found)
+        self._check_loads(t, dt, signals, ax, frozenset(
+            _BELLOW_NAMES[f] for f in (*found, *before) if f in _BELLOW_NAMES))
+        until = self._until
+        for f in found:
+            until[f] = t + HOLD_S
+        held = self._held(t)
+        self.erratic = held
+        self.articulation_ok = ARTICULATION not in held
+        bits = 0
+        for g, s in held:
+            if (g, s) == ARTICULATION or ((g, s) in _WHEEL_SET and self._wheel_covered(g, s)):
+                continue  # degraded gracefully, not blanked
+            bits |= 1 << MASK_BIT[g]
+        self.suspect_bits = bits
+        self.loads_ok = self._loads_consistent(dt)
+
+    def _restart(self, t: float) -> None:
+        """After frames went back in time the signals' histories are not one motion: the
+        filters start again (the findings stand until their checks pass)."""
+        self._quiet_until = t + RESTART_QUIET
+        self._res_live = [False, False]
+        for tr in self._noise:
+            tr[4] = 0
+        self._wheel_prev = [_NAN] * 8
+        self._wheel_lp = [0.0] * 8
+        self._theta_check = _NAN
+
+    def _held(self, t: float) -> frozenset[tuple[str, str]]:
+        until = self._until
+        if not until:
+            return frozenset()
+        for k in [k for k, u in until.items() if u <= t]:
+            del until[k]
+        return frozenset(until)
+
+    def _speed(self) -> float:
+        """Median of the wheel speeds not left out, m/s (NaN without any)."""
+        v = sorted(x for i, x in enumerate(self.wheels) if math.isfinite(x) and i not in self.excluded)
+        if not v:
+            return _NAN
+        n = len(v)
+        return (v[n // 2] if n % 2 else (v[n // 2 - 1] + v[n // 2]) / 2) * KMH
+
+    def _check_stuck(self, t: float, signals: Mapping[str, Signal], moving: bool,
+                     found: list[tuple[str, str]]) -> None:
+        get = signals.get
+        for name in self._stuck_names:
+            s = get(name)
+            if s is None:
+                continue
+            st = self._stuck[name]  # [value, count, since (s), count at since]
+            if s.count == st[1]:
+                continue
+            if s.value != st[0] or not moving:
+                # A new value, or at rest (where a sensor may settle): a new run.
+                st[0], st[2], st[3] = s.value, s.time, s.count
+            st[1] = s.count
+            if s.time - st[2] >= STUCK_S and s.count - st[3] >= STUCK_SAMPLES:
+                found.append(self._stuck_ids[name])
+
+    def _check_noise(self, signals: Mapping[str, Signal], found: list[tuple[str, str]]) -> None:
+        """The gyros' noise: the RMS of a signal's second difference is √6 σ of its white
+        noise (the motion's own second difference at 10 ms is ~1e-4 rad/s, far below)."""
+        for name, ident, tr in (("yaw_rate", TRACTOR_YAW, self._noise[0]),
+                                ("trailer_yaw_rate", TRAILER_YAW, self._noise[1])):
+            s = signals.get(name)
+            if s is None or s.count == tr[3]:
+                continue
+            # Consecutive samples only: across a gap the motion itself has moved on.
+            consecutive = s.count == tr[3] + 1 and s.time - tr[5] <= NOISE_GAP
+            if consecutive and tr[4] >= 2:
+                d2 = s.value - 2.0 * tr[1] + tr[2]
+                tr[0] += NOISE_A * (d2 * d2 - tr[0])
+                if tr[0] > NOISE_LIMIT * NOISE_LIMIT:
+                    found.append(ident)
+                tr[4] += 1
+            else:
+                tr[4] = tr[4] + 1 if consecutive else 1
+            tr[1], tr[2], tr[3], tr[5] = s.value, tr[1], s.count, s.time
+
+    def _check_wheels(self, dt: float, speed: float, r1: float, r2: float,
+                      found: list[tuple[str, str]]) -> None:
+        """Each wheel stuck, or yaw-corrected to its axle's centre against the median of all."""
+        w = self.wheels
+        if not speed > MOVING:
+            return
+        for i, (since, n) in enumerate(self._wheel_runs):
+            if n >= STUCK_SAMPLES and self._wheel_time[i // 4] - since >= STUCK_S:
+                found.append(WHEELS[i])
+            if self._wheel_noise[i] > WHEEL_NOISE_LIMIT * WHEEL_NOISE_LIMIT:
+                found.append(WHEELS[i])
+        corr = []
+        for i in range(8):
+            r = r1 if i < 4 else r2
+            # Left wheels (even) run slower in a left turn by r·track/2, right ones faster.
+            c = (r if math.isfinite(r) else 0.0) * self._half_track[i] / KMH
+            corr.append(w[i] + c if i % 2 == 0 else w[i] - c)
+        ok = sorted(x for x in corr if math.isfinite(x))
+        if len(ok) < 3:
+            return
+        n = len(ok)
+        med = ok[n // 2] if n % 2 else (ok[n // 2 - 1] + ok[n // 2]) / 2
+        a = dt / (WHEEL_TAU + dt)
+        limit = WHEEL_LIMIT + WHEEL_SHARE * med
+        lp = self._wheel_lp
+        for i, x in enumerate(corr):
+            if not math.isfinite(x):
+                continue
+            lp[i] += a * ((x - med) - lp[i])
+            if abs(lp[i]) > limit:
+                found.append(WHEELS[i])
+
+    def _wheel_covered(self, group: str, signal: str) -> bool:
+        """A wheel found erratic whose axle partner is fine: left out, nothing blanked."""
+        i = WHEELS.index((group, signal))
+        return (i ^ 1) not in self._bad_wheels
+
+    def _exclude_wheels(self, signals: Mapping[str, Signal], found: list[tuple[str, str]]) -> None:
+        """Axle speeds without the erratic wheels (the handlers averaged all of them)."""
+        bad = {WHEELS.index(f) for f in (*found, *self._until) if f in _WHEEL_SET}
+        self._bad_wheels = bad
+        self.excluded = frozenset(i for i in bad if (i ^ 1) not in bad)
+        if not self.excluded:
+            return
+        w = self.wheels
+        for axle, name, radius, group in ((0, "omega_front", self.rw, 0), (2, "omega_rear", self.rw, 0)):
+            s = signals.get(name)
+            if s is None or s.time != self._wheel_time[group]:
+                continue
+            if axle in self.excluded and math.isfinite(w[axle + 1]):
+                s.value = w[axle + 1] * KMH / radius
+            elif axle + 1 in self.excluded and math.isfinite(w[axle]):
+                s.value = w[axle] * KMH / radius
+            if axle == 0:
+                front = signals.get("speed_front")
+                if front is not None and front.time == s.time:
+                    front.value = s.value * radius
+        s = signals.get("omega_trailer")
+        if s is not None and s.time == self._wheel_time[1] and self.excluded & {4, 5, 6, 7}:
+            v = [w[i] for i in range(4, 8) if i not in self.excluded and math.isfinite(w[i])]
+            if v:
+                s.value = sum(v) / len(v) * KMH / self.rwt
+
+    def _check_yaw(self, t: float, dt: float, signals: Mapping[str, Signal], r1: float, r2: float,
+                   found: list[tuple[str, str]]) -> None:
+        w, bad = self.wheels, self._bad_wheels
+        a = dt / (YAW_TAU + dt)
+        steer = _fresh(signals, "steer_wheel_angle", t)
+        cos_d = math.cos(steer / self.steering_ratio) if math.isfinite(steer) else 1.0
+        refs: list[float] = []
+        if not bad & {0, 1}:
+            refs.append((w[1] - w[0]) * KMH / (self._track_front * cos_d))
+        self._judge(0, r1, refs, a, TRACTOR_YAW, found)
+        refs = [(w[j + 1] - w[j]) * KMH / track for j, track in ((4, self._tracks_trailer[0]),
+                                                                 (6, self._tracks_trailer[1]))
+                if not bad & {j, j + 1}]
+        self._judge(1, r2, refs, a, TRAILER_YAW, found)
+
+    def _judge(self, k: int, r: float, refs: list[float], a: float, name: tuple[str, str],
+               found: list[tuple[str, str]]) -> None:
+        refs = [x for x in refs if math.isfinite(x)]
+        if not refs or not math.isfinite(r):
+            self._res_live[k] = False
+            return
+        ref = sum(refs) / len(refs)
+        if not self._res_live[k]:
+            self._res[k] = r - ref  # a fresh start: no memory of before the pause
+            self._res_live[k] = True
+        else:
+            self._res[k] += a * ((r - ref) - self._res[k])
+        limit = YAW_LIMIT + YAW_SHARE * abs(ref)
+        # Hysteresis: a residual at the limit must not make the state flicker.
+        if abs(self._res[k]) > (limit / 2 if name in self._until else limit):
+            found.append(name)
+
+    def _check_articulation(self, t: float, dt: float, art: Signal, r1: float, r2: float, gyros_ok: bool,
+                            found: list[tuple[str, str]]) -> bool:
+        """θ's check and filters; whether the sensor could be judged this cycle."""
+        fresh = t - art.time <= 0.05 and math.isfinite(art.value)
+        rates = math.isfinite(r1) and math.isfinite(r2)
+        rate = r2 - r1 if rates else 0.0
+        chk = self._theta_check
+        judged = fresh and rates and gyros_ok and math.isfinite(chk)
+        if judged:
+            chk += rate * dt
+            e = art.value - chk
+            self._theta_check = chk + e * dt / THETA_TAU
+            if abs(e) > THETA_LIMIT:
+                found.append(ARTICULATION)
+        else:
+            # Nothing to compare with (no sensor, a gap, the yaw rates in doubt): start
+            # again from the sensor when it comes back.
+            self._theta_check = art.value if fresh else _NAN
+        if ARTICULATION in found or ARTICULATION in self._until:
+            if not self._theta_free:
+                # From the check's filter, which the wrong sensor has hardly pulled yet.
+                self.theta = chk if math.isfinite(chk) else self.theta
+                self._theta_free = True
+            elif rates:
+                self.theta += rate * dt
+        else:
+            self._theta_free = False
+            if fresh:
+                self.theta = art.value
+            elif rates and math.isfinite(self.theta):
+                self.theta += rate * dt
+        return judged
+
+    def _check_siblings(self, t: float, dt: float, signals: Mapping[str, Signal],
+                        found: list[tuple[str, str]]) -> None:
+        a = dt / (SIBLING_TAU + dt)
+        for side in self._siblings:
+            if len(side) < 2:
+                continue
+            p = [_fresh(signals, f"bellow_{k}", t) for k in side]
+            if not all(map(math.isfinite, p)):
+                continue
+            total = sum(p)
+            for k, x in zip(side, p, strict=True):
+                d = x - (total - x) / (len(p) - 1)
+                lp = self._sibling_lp[k] + a * (d - self._sibling_lp[k])
+                self._sibling_lp[k] = lp
+            worst = max(side, key=lambda k: abs(self._sibling_lp[k]))
+            if abs(self._sibling_lp[worst]) > SIBLING_LIMIT:
+                # With two axles a side the odd one cannot be told: both are named.
+                names = side if len(side) == 2 else (worst,)
+                found.extend(BELLOWS[k] for k in names)
+
+    def _check_loads(self, t: float, dt: float, signals: Mapping[str, Signal], ax: float,
+                     doubtful: frozenset[str]) -> None:
+        """The axle loads against the configured ones; ``doubtful``: bellows (InputState
+        names) found erratic, whose axles are not judged until they are trusted again."""
+        if math.isfinite(ax) and abs(ax) > SLIP_AX:
+            return  # braking moves load between the axles
+        ratio, counts = self.load_ratio, self._load_n
+        for i, (terms, own, static) in enumerate(self._load_terms):
+            f = own
+            for left, right, area in terms:
+                if left in doubtful or right in doubtful:
+                    f = _NAN
+                    break
+                f += (_fresh(signals, left, t) + _fresh(signals, right, t)) * area
+            if not math.isfinite(f):
+                # Not judged (its bellows in doubt or missing): start again when back.
+                if left in doubtful or right in doubtful:
+                    ratio[i], counts[i] = _NAN, 0
+                continue
+            counts[i] += 1
+            # A plain mean at first (the first samples of a rough road are not the load),
+            # then an exponential one with LOAD_TAU.
+            a = max(1.0 / counts[i], dt / (LOAD_TAU + dt))
+            x = f / static
+            ratio[i] = x if not math.isfinite(ratio[i]) else ratio[i] + a * (x - ratio[i])
+            if counts[i] * dt >= LOAD_WARMUP:
+                self.loads_judged = True
+
+    def _loads_consistent(self, dt: float) -> bool:
+        # Hysteresis: a load near the tolerance on a rough road must not flicker the state.
+        tol = LOAD_TOLERANCE * (LOAD_HYSTERESIS if not self.loads_ok else 1.0)
+        return all(abs(x - 1.0) <= tol for x, n in zip(self.load_ratio, self._load_n, strict=True)
+                   if n * dt >= LOAD_WARMUP)
+
+
+_WHEEL_SET = frozenset(WHEELS)
+_BELLOW_NAMES = {ident: f"bellow_{k}" for k, ident in enumerate(BELLOWS)}
+_NAN4 = [_NAN] * 4
+
+
+def _fresh(signals: Mapping[str, Signal], name: str, t: float) -> float:
+    """The signal's value if it arrived within ``FRESH_S``, else NaN."""
+    s = signals.get(name)
+    return s.value if s is not None and t - s.time <= FRESH_S else _NAN

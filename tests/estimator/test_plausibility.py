@@ -1,0 +1,258 @@
+"""The plausibility checks (estimator/plausibility.py), each on synthetic inputs: a
+straight or turning truck at 60 km/h whose sensors agree, then one of them wrong.
+
+The fault campaign (tests/test_faults.py, bench/fault_campaign.py) runs the same checks
+on the simulator's recordings; here each is driven alone, so that a check that stops
+working is named by its own test.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from pathlib import Path
+
+import pytest
+
+from tyrewatch.estimator.core import Estimator, EstimatorParams
+from tyrewatch.estimator.inputs import KMH, Signal
+from tyrewatch.estimator.plausibility import LOAD_TOLERANCE, Plausibility
+from tyrewatch.estimator.validity import BIT
+
+ROOT = Path(__file__).resolve().parents[2]
+DT = 0.01
+SPEED = 60.0  # km/h
+HRW_NAMES = ("FrontAxleLeftWheelSpeed", "FrontAxleRightWheelSpeed", "RearAxleLeftWheelSpeed",
+             "RearAxleRightWheelSpeed")
+TRLR_WS_NAMES = ("Axle1LeftWheelSpeed", "Axle1RightWheelSpeed", "Axle2LeftWheelSpeed", "Axle2RightWheelSpeed")
+VDC2_BIT = 1 << BIT["VDC2"]
+
+
+class Truck:
+    """Feeds a Plausibility like the estimator does: frames through ``accept`` (into an
+    InputState-like dict of Signals), one ``update`` per 10 ms cycle."""
+
+    def __init__(self, r: float = 0.0, noise: bool = True) -> None:
+        cfg = tomllib.loads((ROOT / "config" / "dlc.toml").read_text())
+        est = Estimator(EstimatorParams.from_config(cfg))
+        self.p = est.p
+        self.loads = est._loads
+        self.checks = Plausibility(est.p.axles, est.p.rigid.rw, est.p.rigid.rwt, est.p.rigid.steering_ratio,
+                                   est._loads)
+        self.signals: dict[str, Signal] = {}
+        self.t = 100.0
+        self.k = 0
+        self.r = r  # yaw rate of both units, rad/s
+        self.r2: float | None = None  # the trailer's, when it differs
+        self.noise = noise
+        self.faults: dict[str, float | None] = {}  # signal → value it is forced to (None: as now)
+        tracks = {a.name: a.track for a in self.p.axles}
+        self.tracks = tracks
+        # Static bellow pressures that carry the configured loads exactly (kPa).
+        self.bellow = []
+        loads = (self.loads[0], self.loads[1], *([self.loads[2] / 3] * 3))
+        for a, load in zip(self.p.axles, loads, strict=True):
+            p = (load - a.mass * 9.81) / 2 / a.bellow_area / 1000.0
+            self.bellow += [p, p]
+
+    def _put(self, name: str, value: float) -> None:
+        s = self.signals.setdefault(name, Signal())
+        s.value, s.time, s.count = value, self.t, s.count + 1
+
+    def _dither(self, k: int) -> float:
+        # A deterministic few-LSB wobble: the sensors' noise, so that no value repeats.
+        return ((self.k * 7 + k * 13) % 5 - 2) * 1e-3 if self.noise else 0.0
+
+    def _wheels(self, track_names: tuple[str, str], r: float) -> list[float]:
+        v = SPEED * KMH
+        out = []
+        for name in track_names:
+            half = self.tracks[name] / 2
+            out += [(v - r * half) / KMH, (v + r * half) / KMH]
+        return out
+
+    def cycle(self, n: int = 1) -> None:
+        for _ in range(n):
+            self.t += DT
+            self.k += 1
+            f = self.faults
+            rt = self.r if self.r2 is None else self.r2
+            r1 = f.get("yaw_rate", self.r + self._dither(1))
+            r2 = f.get("trailer_yaw_rate", rt + self._dither(2))
+            for name, v in (("yaw_rate", r1), ("trailer_yaw_rate", r2),
+                            ("steer_wheel_angle", self._dither(3)),
+                            ("ay_sensor", self.r * SPEED * KMH + self._dither(4)), ("ax_sensor", 0.0),
+                            ("trailer_ay_sensor", self._dither(5)), ("trailer_ax_sensor", self._dither(6)),
+                            ("articulation", f.get("articulation", self._theta() + self._dither(7)))):
+                if v is not None:
+                    self._put(name, v)
+            if self.k % 2 == 0:  # the 20 ms groups
+                hrw = self._wheels(("front", "rear"), self.r)
+                trl = self._wheels(("trailer1", "trailer2"), rt)
+                for i, name in enumerate(("FL", "FR", "RL", "RR")):
+                    hrw[i] = f.get(name, hrw[i] + self._dither(10 + i))
+                for i, name in enumerate(("T1L", "T1R", "T2L", "T2R")):
+                    trl[i] = f.get(name, trl[i] + self._dither(20 + i))
+                self.checks.accept(self.t, "HRW", dict(zip(HRW_NAMES, hrw, strict=True)))
+                self.checks.accept(self.t, "TRLR_WS", dict(zip(TRLR_WS_NAMES, trl, strict=True)))
+                rw = self.p.rigid.rw
+                self._put("omega_front", (hrw[0] + hrw[1]) / 2 * KMH / rw)
+                self._put("omega_rear", (hrw[2] + hrw[3]) / 2 * KMH / rw)
+                self._put("speed_front", (hrw[0] + hrw[1]) / 2 * KMH)
+                self._put("omega_trailer", sum(trl) / 4 * KMH / self.p.rigid.rwt)
+                for i, p in enumerate(self.bellow):
+                    self._put(f"bellow_{i}", f.get(f"bellow_{i}", p + 10 * self._dither(30 + i)))
+            self.checks.update(self.t, DT, self.signals)
+
+    def _theta(self) -> float:
+        return 0.0  # both units yaw alike: the articulation angle holds
+
+    @property
+    def erratic(self) -> frozenset[tuple[str, str]]:
+        return self.checks.erratic
+
+
+def test_a_consistent_truck_passes_every_check():
+    for r in (0.0, 0.15):
+        truck = Truck(r=r)
+        truck.cycle(500)
+        assert truck.erratic == frozenset(), r
+        assert truck.checks.suspect_bits == 0 and truck.checks.articulation_ok and truck.checks.loads_ok
+        assert truck.checks.loads_judged
+        assert all(abs(x - 1.0) < 0.01 for x in truck.checks.load_ratio)
+
+
+def test_frames_going_back_in_time_are_refused_and_reported_once():
+    c = Truck().checks
+    assert c.accept(10.0, "VDC2", {}) and c.accept(10.0, "VDC2", {})  # equal times: fine
+    assert not c.accept(9.99, "VDC2", {})
+    assert c.accept(9.99, "HRW", {})  # each group on its own
+    assert c.rejected_frames == 1
+    assert c.take_rejected() == 1 << BIT["VDC2"] and c.take_rejected() == 0
+
+
+def test_a_required_signal_sent_as_not_available_makes_its_group_stale():
+    truck = Truck()
+    truck.cycle(50)
+    st = truck.signals
+    # (This truck sends no engine, gear or brake groups: only VDC2's and TRLR_DYN's bits count.)
+    mine = VDC2_BIT | 1 << BIT["TRLR_DYN"]
+    assert truck.checks.missing_bits(truck.t, st, {}) & mine == 0
+    truck.faults["yaw_rate"] = None  # n/a: the last value stays, its time does not move
+    truck.faults["articulation"] = None  # optional: never makes TRLR_DYN stale
+    truck.cycle(2)
+    assert truck.checks.missing_bits(truck.t, st, {}) & mine == 0  # within three 10 ms cycles
+    truck.cycle(2)
+    assert truck.checks.missing_bits(truck.t, st, {}) & mine == VDC2_BIT
+
+
+def test_a_stuck_gyro_is_found_after_half_a_second_while_moving():
+    truck = Truck()
+    truck.cycle(100)
+    truck.faults["trailer_yaw_rate"] = 0.0012345
+    truck.cycle(45)
+    assert ("TRLR_DYN", "TrailerYawRate") not in truck.erratic
+    truck.cycle(10)
+    assert ("TRLR_DYN", "TrailerYawRate") in truck.erratic
+    assert truck.checks.suspect_bits & 1 << BIT["TRLR_DYN"]
+
+
+@pytest.mark.parametrize(("signal", "name"), [("yaw_rate", ("VDC2", "YawRate")),
+                                              ("trailer_yaw_rate", ("TRLR_DYN", "TrailerYawRate"))])
+def test_a_yaw_rate_the_wheels_contradict_is_found_within_0_3_s(signal, name):
+    truck = Truck(r=0.15)
+    truck.cycle(100)
+    truck.faults.pop(signal, None)
+    # Biased by 0.08 rad/s: the wheels say 0.15, the gyro 0.23 (still noisy: not stuck).
+    truck.cycle(1)
+    base = truck.signals[signal].value
+    for _ in range(30):
+        truck.faults[signal] = base + 0.08 + truck._dither(9)
+        truck.cycle(1)
+    assert name in truck.erratic
+    # It clears by itself once the gyro agrees again (hold 1 s).
+    truck.faults.pop(signal)
+    truck.cycle(150)
+    assert name not in truck.erratic
+
+
+def test_a_wrong_wheel_is_left_out_of_its_axle_speed_not_blanked():
+    truck = Truck()
+    truck.cycle(100)
+    fl = truck.signals["omega_front"].value
+    truck.faults["FL"] = SPEED + 4.0  # km/h
+    truck.cycle(100)
+    assert ("HRW", "FrontAxleLeftWheelSpeed") in truck.erratic
+    assert not truck.checks.suspect_bits & 1 << BIT["HRW"]  # its axle partner carries it
+    assert truck.checks.excluded == {0}
+    assert truck.signals["omega_front"].value == pytest.approx(fl, abs=0.01)
+    # Both wheels of the axle wrong: nothing to fall back on, HRW is blanked.
+    truck.faults["FR"] = SPEED - 4.0
+    truck.cycle(100)
+    assert truck.checks.suspect_bits & 1 << BIT["HRW"]
+
+
+def test_a_frozen_wheel_speed_is_found():
+    truck = Truck()
+    truck.cycle(100)
+    truck.faults["T1L"] = SPEED + 0.1
+    truck.cycle(110)
+    assert ("TRLR_WS", "Axle1LeftWheelSpeed") in truck.erratic
+
+
+def test_a_stuck_hitch_angle_sensor_falls_back_to_the_yaw_rates():
+    truck = Truck()
+    truck.cycle(100)
+    # The trailer starts yawing 0.1 rad/s faster than the tractor: θ grows at 0.1 rad/s,
+    # but the sensor sends what it read before (with its noise: not a repeated value).
+    stuck_at = truck.signals["articulation"].value
+    for k in range(60):
+        truck.r2 = min(0.1, 0.01 * k)  # gyro and wheels agree; a 1 rad/s² ramp, as a truck can
+        truck.faults["articulation"] = stuck_at + truck._dither(7)
+        truck.cycle(1)
+    assert ("TRLR_DYN", "ArticulationAngle") in truck.erratic
+    assert not truck.checks.articulation_ok and truck.checks.suspect_bits == 0
+    # θ from the yaw rates: ∫ r2 dt over the 0.6 s (0.055 rad), less what the sensor
+    # pulled before it was found out (a few mrad).
+    assert truck.checks.theta == pytest.approx(0.055, abs=0.01)
+
+
+def test_a_trailer_bellow_that_leaves_its_siblings_is_found():
+    truck = Truck()
+    truck.cycle(100)
+    truck.faults["bellow_6"] = truck.bellow[6] + 100.0  # trailer axle 2 left, +1 bar
+    truck.cycle(300)
+    assert truck.erratic == {("TRLR_SUSP1", "Axle2LeftBellowPressure")}
+    assert truck.checks.suspect_bits == 1 << BIT["TRLR_SUSP1"]
+
+
+def test_a_stuck_bellow_of_the_trailer_axle_3_blanks_the_trailer_loads_not_the_forces():
+    truck = Truck()
+    truck.cycle(100)
+    truck.faults["bellow_8"] = truck.bellow[8]
+    truck.cycle(110)
+    assert ("TRLR_SUSP2", "Axle3LeftBellowPressure") in truck.erratic
+    assert truck.checks.suspect_bits == 1 << BIT["TRLR_SUSP1"]  # not TRLR_SUSP2's: fx needs its brake
+
+
+@pytest.mark.parametrize("factor", [0.8, 1.2])
+def test_bellows_that_contradict_the_configured_masses(factor):
+    truck = Truck()
+    truck.bellow = [p * factor for p in truck.bellow]  # the trailer and tractor carry more / less
+    truck.cycle(100)
+    assert truck.checks.loads_judged and not truck.checks.loads_ok
+    assert any(abs(x - 1.0) > LOAD_TOLERANCE for x in truck.checks.load_ratio)
+
+
+def test_no_check_judges_a_truck_at_rest():
+    truck = Truck()
+    truck.cycle(100)
+    global SPEED
+    saved, SPEED = SPEED, 0.0
+    try:
+        truck.noise = False  # at rest every sensor may read one value
+        truck.cycle(300)
+        assert truck.erratic == frozenset()
+    finally:
+        SPEED = saved
+    assert math.isfinite(truck.checks.theta)
