@@ -311,14 +311,20 @@ def main() -> None:
     ap.add_argument("--scenario", default="dlc")
     ap.add_argument("--mcap", choices=("on", "off"), default="on")
     ap.add_argument("--no-clocked", action="store_true", help="skip the simulated-clock CPU figures")
+    ap.add_argument("--switch-interval", type=float, default=None, metavar="MS",
+                    help="sys.setswitchinterval for the real-time runs (default Python's 5 ms): how long the "
+                         "peer's threads may keep the GIL from the daemon's when it wakes")
     ap.add_argument("--cache", type=Path, default=DEFAULT_CACHE, help="simulated scenarios (reused)")
     args = ap.parse_args()
     seconds = 8.0 if args.quick else args.seconds
     folder = scenario(args.scenario, args.cache)
+    if args.switch_interval is not None:
+        sys.setswitchinterval(args.switch_interval / 1000)
     mcap = args.mcap == "on"
     print(f"# bench_busload: {args.scenario}, MCAP {args.mcap}, {seconds:g} s per run (first {WARMUP:g} s "
           f"not counted); python {sys.version.split()[0]}, python-can {can.__version__}")
-    print(f"# at start: {load_line()}; {machine_line()}", flush=True)
+    print(f"# at start: {load_line()}; {machine_line()}; GIL switch interval "
+          f"{sys.getswitchinterval() * 1000:g} ms", flush=True)
     base = run(folder, seconds, 0.0, mcap)
     ok = report("baseline: the inputs alone", base)
     frames, period, _ = drive_frames(folder)

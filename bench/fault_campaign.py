@@ -193,6 +193,10 @@ class Run:
     values: dict[str, np.ndarray]
     dtcs: set[tuple[int, int]]  # (SPN, FMI) in any DM1 after the onset
     rejected: dict[str, int]
+    #: Every cycle the pipeline ran, on the log's clock: what a user of the bus sees (a
+    #: clock jump moves it against the truck's time, so it is not aligned with the truth).
+    cycle_ns: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    cycle_state: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
 
 
 @dataclass
@@ -255,7 +259,9 @@ def replay(sc: Scenario, frames: Sequence[can.Message], config: Config | None = 
     dtcs: set[tuple[int, int]] = set()
     onset_ns = -math.inf if onset is None else onset * 1e9
     jump_ns = round(clock_jump * 1e9)
+    cycles: list[tuple[int, int]] = []
     for t_ns, e in replay_frames(frames, p):
+        cycles.append((t_ns, int(e.state)))
         if t_ns >= onset_ns and t_ns % 1_000_000_000 == 0:
             # What the daemon's DM1 would carry now (it is sent once a second).
             for d in input_dtcs(int(e.stale), p.recent_errors(t_ns)):
@@ -279,7 +285,8 @@ def replay(sc: Scenario, frames: Sequence[can.Message], config: Config | None = 
     checks = getattr(p.estimator, "checks", None)
     if checks is not None and checks.rejected_frames:
         rejected["time_went_back"] = checks.rejected_frames  # dropped by the estimator
-    return Run(state, values, dtcs, rejected)
+    t, st = zip(*cycles, strict=True) if cycles else ((), ())
+    return Run(state, values, dtcs, rejected, np.array(t, dtype=np.int64), np.array(st, dtype=int))
 
 
 def diag_problems(frames: Iterable[can.Message], config: Config) -> set[str]:
@@ -399,6 +406,30 @@ def _dtc_text(spn: int, fmi: int) -> str:
     return f"{spn}/{fmi} ({_SPN_NAME.get(spn, '?')})"
 
 
+def dtc_summary(texts: Iterable[str]) -> str:
+    """DTCs as "SPN/FMI" texts (``_dtc_text``) shortened for the table: a group's every
+    SPN with one FMI is "GROUP: all/FMI", every input's is "every input/FMI"."""
+    by: dict[tuple[str, int], list[str]] = {}
+    for text in texts:
+        code, name = text.split(" ", 1)
+        spn, fmi = code.split("/")
+        by.setdefault((name.strip("()").split(".")[0], int(fmi)), []).append(spn)
+    out, whole = [], {}
+    for (group, fmi), spns in sorted(by.items()):
+        if len(spns) == len(INPUT_SPNS.get(group, {})):
+            whole.setdefault(fmi, []).append(group)
+        else:
+            out += [f"{spn}/{fmi}" for spn in sorted(spns)]
+    for fmi, groups in sorted(whole.items()):
+        if len(groups) == len(INPUT_SPNS):
+            out.append(f"every input/{fmi}")
+            continue
+        for g in groups:
+            spns = INPUT_SPNS[g].values()
+            out.append(f"{g}: all/{fmi}" if len(spns) > 1 else f"{next(iter(spns))}/{fmi}")
+    return ", ".join(out) or "—"
+
+
 def run_case(sc: Scenario, fault: Fault, with_diag: bool = True, seconds: float = FAULT_SECONDS) -> Result:
     """Inject ``fault`` into ``sc`` for ``seconds`` (if it ends) and measure (``sc.base``,
     the fault-free run, first)."""
@@ -410,34 +441,33 @@ def run_case(sc: Scenario, fault: Fault, with_diag: bool = True, seconds: float 
     frames = fault.inject(sc.frames, start, end)
     config = fault.config(sc.config) if fault.config is not None else sc.config
     run = replay(sc, frames, config, fault.clock_jump, start)
-    times = sc.truth["time_ns"] / 1e9
-    i0 = int(np.searchsorted(times, start))
-    i_end = int(np.searchsorted(times, end)) if math.isfinite(end) else len(times)
-    window = run.state[i0:i_end]
-    window = window[window >= 0]
+    # States and times on the log's clock, as the bus shows them.
+    times = run.cycle_ns / 1e9
+    state = run.cycle_state
+    i0 = int(np.searchsorted(times, start - 1e-9))
+    i_end = int(np.searchsorted(times, end - 1e-9)) if math.isfinite(end) else len(times)
+    window = state[i0:i_end]
     valid_share = float(np.mean(window == State.VALID)) if window.size else math.nan
-    not_valid = np.nonzero((run.state[i0:] != State.VALID) & (run.state[i0:] >= 0))[0]
+    not_valid = np.nonzero(state[i0:] != State.VALID)[0]
     detect = float(times[i0 + not_valid[0]] - start) if not_valid.size else None
     recover = None
-    if fault.ends and i_end < len(times):
-        after = run.state[i_end:]
+    # From the fault's end (or, for one that lasts, its onset) to valid for good (≥ 1 s
+    # before the run's end).
+    i_from, t_from = (i_end, end) if fault.ends else (i0, start)
+    if i_from < len(times) and (fault.ends or detect is not None):
+        after = state[i_from:]
         bad = np.nonzero(after != State.VALID)[0]
         if bad.size == 0:
             recover = 0.0
-        elif bad[-1] < len(after) - 100:  # valid for ≥ 1 s at the end of the run
-            recover = float(times[i_end + bad[-1] + 1] - end)
-    elif not fault.ends and detect is not None:
-        bad = np.nonzero(run.state[i0:] != State.VALID)[0]
-        tail = run.state[i0:]
-        if bad[-1] < len(tail) - 100:
-            recover = float(times[i0 + bad[-1] + 1] - start)
+        elif bad[-1] < len(after) - 100:
+            recover = float(times[i_from + bad[-1] + 1] - t_from)
     wrong, names = wrong_while_valid(sc, run)
     acc_f, acc_b = accuracy(sc, run), accuracy(sc, sc.base)
     new_dtcs = sorted(run.dtcs - sc.base.dtcs)
     diag = sorted(diag_problems(frames, config) - sc.base_diag) if with_diag else []
     rejected = {k: v - sc.base.rejected.get(k, 0) for k, v in run.rejected.items()
                 if v != sc.base.rejected.get(k, 0)}
-    return Result(sc.name, fault.name, valid_share, _timeline(run.state, i0), detect, recover,
+    return Result(sc.name, fault.name, valid_share, _timeline(state, i0), detect, recover,
                   float(wrong.sum()) / 100.0, names, {k: (acc_f[k], acc_b[k]) for k in acc_f},
                   [_dtc_text(*d) for d in new_dtcs], diag, rejected)
 
@@ -476,7 +506,7 @@ def table(results: list[Result], scenarios: Sequence[str], detail: str = "dlc") 
         cells = [
             f, r.timeline, f"{valid:.0f}", _s(max(detects)) if detects else "—",
             _s(max(recovers)) if recovers else "—",
-            ", ".join(sorted({d for x in rs for d in x.new_dtcs})) or "—",
+            dtc_summary(sorted({d for x in rs for d in x.new_dtcs})),
             "; ".join(sorted({d for x in rs for d in x.diag})) or "—",
             _pct(*acc["lateral"]), _pct(*acc["longitudinal"]), _pct(*acc["vertical"]),
             (f"{acc['ltr'][0]:.3f} ({acc['ltr'][1]:.3f})" if not math.isnan(acc["ltr"][0]) else "n/a"),

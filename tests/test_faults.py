@@ -341,7 +341,7 @@ def test_clock_jumps(campaign, name):
     r = _case(campaign, name)
     # Forward: a 5 s silence (fault), then converging. Back: the frames older than the
     # last of their group are dropped, and the estimate converges again (0.3 s).
-    assert r.recover_s is not None and r.recover_s <= (5.5 if "+5" in name else 0.5)
+    assert r.recover_s is not None and r.recover_s <= (5.0 + 0.5 if "+5" in name else 0.5)
     if "−" in name:
         assert r.rejected.get("time_went_back", 0) > 0
 

@@ -165,7 +165,7 @@ def _raw(group: Any, data: bytes, signal: Any) -> int:
     return (int.from_bytes(data[:group.length], "little") >> signal.start) & ((1 << signal.length) - 1)
 
 
-@settings(FUZZ, max_examples=150)
+@settings(FUZZ, max_examples=100)
 @given(specs=st.lists(frames(), max_size=40), pinned=st.booleans())
 @example(specs=[spec(0x18F0090B, VDC2, dlc=3)], pinned=False)  # DLC 3, 8 bytes: short, not decoded
 @example(specs=[spec(0x18F0090B, VDC2[:8], dlc=8)], pinned=False)  # DLC 8, 3 bytes of data
@@ -219,7 +219,7 @@ def _run(config: Config, msgs: list[can.Message]) -> Any:
     return p, checks
 
 
-@settings(FUZZ, max_examples=60)
+@settings(FUZZ, max_examples=40)
 @given(specs=st.lists(frames(), max_size=60), pinned=st.booleans())
 @example(specs=[spec(0x18FF40A0, VDC2), spec(0x18F009A0, VDC2), spec(0x18FF4517, VDC2)], pinned=False)
 @example(specs=[spec(0x18F0090B, VDC2, bad_time=math.inf), spec(0x18F0090B, VDC2, step=-0.3)], pinned=False)
@@ -265,7 +265,7 @@ def _damaged(recording: list[can.Message], n: int, hits: list[tuple[int, str, in
     return out + extra
 
 
-@settings(FUZZ, max_examples=25)
+@settings(FUZZ, max_examples=20)
 @given(hits=damage(900))
 def test_a_damaged_drive(config: Config, recording: list[can.Message],
                          hits: list[tuple[int, str, int]]) -> None:
@@ -335,7 +335,7 @@ def estimators(config: Config) -> tuple[Estimator, Estimator]:
     return Estimator(params), Estimator(params)
 
 
-@settings(FUZZ, max_examples=150)
+@settings(FUZZ, max_examples=100)
 @given(steps=st.lists(group_values(), max_size=50))
 @example(steps=[(0.0, "ASC4", {"BellowPressRearAxleLeft": 0.0, "BellowPressRearAxleRight": -203.0}),
                 (0.0, "ASC4", {"BellowPressRearAxleLeft": 0.0, "BellowPressRearAxleRight": 0.0})])

@@ -223,7 +223,8 @@ class Estimator:
         that lacks one of the group's signals takes ``InputMap`` itself). The bellow groups'
         pressures are queued and fed to the bellow filter when ``step`` starts: the same
         updates in the same order, since nothing reads the filter in between, but the
-        filter's cost (≈ 3× a frame's decode and dispatch) is the cycle's, not the frame's.
+        filter's cost (≈ 14 µs a bellow frame, more than its decode and dispatch together)
+        is the cycle's, not the frame's (docs/performance.md § 1).
         """
         if not self.checks.accept(t, group, values):
             return  # older than the group's last frame: a clock stepped back
@@ -249,8 +250,8 @@ class Estimator:
             self._feed_bellows()
 
     def _feed_bellows(self) -> None:
-        """The queued bellow samples into the filter, in arrival order (in Pa, as kPa ×
-        1000.0: the product ``handle`` computed before it queued them).
+        """The queued bellow samples into the filter, in arrival order, in Pa (kPa × 1000.0
+        here rather than in ``handle``: the same product, and no list per frame).
 
         A gauge pressure at or below vacuum is no measurement, and the filter would take a
         fractional power of the negative absolute pressure it implies (a complex number,

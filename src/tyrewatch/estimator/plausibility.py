@@ -46,9 +46,11 @@ that disagrees (``erratic``: for DM1, FMI 2 *data erratic*). Each check, and why
   not observable that way, and costs little (the campaign measures it). A failed sensor
   is not a failed estimate: θ is then integrated from the yaw rates, as without one.
 - **trailer bellows against each other**: a trailer's axles on one side share their air
-  (one levelling valve per side), so each pressure follows its siblings'; over 2 s the
-  fault-free deviation is ≤ 40 kPa, on the rough road. The tractor has one bellow per
-  side and axle, nothing to compare with: a tractor bellow's offset is not found.
+  (one levelling valve per side), so each pressure follows its siblings'; low-passed over
+  ``SIBLING_TAU`` the fault-free deviation is ≤ 33 kPa (a lane change, the rough road), so
+  1 bar is found in 0.2 s and 0.5 bar not reliably. The tractor has one bellow per side
+  and axle, nothing to compare with: a tractor bellow's offset is found only when it
+  moves its axle's load past the load check's tolerance.
 - **configured masses against the bellows**: each tractor axle's and the trailer
   group's load, Σ p·A + the axles' own weight, averaged over ``LOAD_TAU`` while not
   braking, must be within ``LOAD_TOLERANCE`` of the static load the config implies
@@ -88,8 +90,8 @@ WHEEL_LIMIT = 1.5  # km/h, + WHEEL_SHARE of the speed
 WHEEL_SHARE = 0.02
 THETA_TAU = 2.0  # s: the complementary filter's pull towards the hitch-angle sensor
 THETA_LIMIT = 0.03  # rad (fault-free ≤ 0.01)
-SIBLING_TAU = 2.0  # s
-SIBLING_LIMIT = 60.0  # kPa (fault-free ≤ 40)
+SIBLING_TAU = 0.3  # s
+SIBLING_LIMIT = 50.0  # kPa (fault-free ≤ 33 after SIBLING_TAU, on every scenario)
 LOAD_TAU = 3.0  # s
 LOAD_WARMUP = 0.3  # s of bellow data before the loads are judged: no later than the estimate converges
 LOAD_TOLERANCE = 0.10  # share of the static load

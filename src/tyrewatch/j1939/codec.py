@@ -23,7 +23,9 @@ the one used**: frames of that PGN from any other source are ignored and counted
 their values. The choice is released when the chosen source has sent nothing for
 ``source_timeout`` seconds (frame timestamps, default 1 s = 10 cycles of the slowest
 input), so an ECU that re-claims another address is followed; :meth:`InputDecoder.reset`
-releases every choice.
+releases every choice. A frame holds the shorter of its DLC and its data (a DLC that
+disagrees with the data is believed where it says less); a frame whose timestamp is not a
+finite number is rejected (``bad_timestamp``): its time would be filed as the group's.
 
 Values: physical values in the DBC's units (km/h, kPa, rad, rad/s, m/s², %, rpm), as
 floats; a field is ``math.nan`` — never a number — when its raw value is
