@@ -1,6 +1,8 @@
 """The fault campaign of docs/reliability.md: faults injected into the bundled scenarios.
 
     nice -n 10 python bench/fault_campaign.py [--out DIR] [--scenarios dlc ...] [--faults NAME ...]
+                                             [--no-diag] [--save JSON]
+    python bench/fault_campaign.py --load JSON          # the table of saved results
 
 Each bundled scenario (seed 0) is simulated into DIR (default out/accuracy, shared with
 bench/accuracy_table.py; reused if there), its drive.log is replayed through the daemon's
@@ -8,7 +10,7 @@ pipeline (``tyrewatch.pipeline.replay_frames``: decoder with the config's source
 estimator, DM1 inputs) once as recorded and once per fault (``tyrewatch.faults``), and
 each faulted run is compared with the simulator's truth and with the fault-free run.
 
-What counts as **wrong** (``THRESHOLDS``): an output reported valid whose error, as an
+What counts as **wrong** (``thresholds``): an output reported valid whose error, as an
 RMS over a 0.5 s window of the cycles it is valid in, exceeds the fault-free run's over
 the same window by more than the whole release-target budget of that output
 (docs/accuracy.md): 10 % of the run's peak for a lateral force, 15 % of the peak for a
@@ -22,13 +24,15 @@ is not a finding, and a fault's effect over half a second is.
 the first 2 s. A case fails when it exceeds ``ALLOWED_WRONG_S`` = 0.5 s in any
 scenario: the plausibility checks (``tyrewatch.estimator.plausibility``) need up to
 that long to gather evidence, since a single noisy sample must not blank the estimate.
-The script exits 1 when a case fails.
+The script exits 1 when a case fails. ``tests/test_faults.py`` runs a bounded part of
+it (``load_scenario`` cut to 12 s, ``run_case`` with 5 s faults).
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
 import math
 import sys
 import tomllib
@@ -305,7 +309,7 @@ class Result:
     scenario: str
     fault: str
     valid_share: float  # of the fault window's cycles
-    timeline: str  # states from the onset, e.g. "V 0.5 | D 1.0 | V"
+    timeline: str  # states from the onset, e.g. "V 0.5 → D 1.0 → V"
     detect_s: float | None  # onset → first cycle not valid
     recover_s: float | None  # fault end → valid again for good
     wrong_s: float  # valid while wrong, s
@@ -378,7 +382,7 @@ def accuracy(sc: Scenario, run: Run) -> dict[str, float]:
 
 
 def _timeline(state: np.ndarray, start: int, min_run: int = 3) -> str:
-    """The states from row ``start`` as "V 1.2 | D 0.3 | V" (s per run; the last has none;
+    """The states from row ``start`` as "V 1.2 → D 0.3 → V" (s per run; the last has none;
     runs shorter than ``min_run`` cycles are folded into the previous)."""
     runs: list[list[int]] = []
     for s in state[start:]:
@@ -399,7 +403,7 @@ def _timeline(state: np.ndarray, start: int, min_run: int = 3) -> str:
         parts.append(STATE_LETTER[State(merged[-1][0])])
     if len(parts) > 7:
         parts = [*parts[:6], "…", parts[-1]]
-    return " | ".join(parts)
+    return " → ".join(parts)
 
 
 def _dtc_text(spn: int, fmi: int) -> str:
@@ -484,6 +488,25 @@ def _pct(a: float, b: float) -> str:
     return f"{a:.1f} ({b:.1f})"
 
 
+def diag_summary(problems: Iterable[str]) -> str:
+    """``tyrewatch diag``'s problems (``diag_problems``) shortened for the table: the
+    verdict and the inputs it names ("irregular: HRW, VDC2"; "stuck: VDC2.YawRate")."""
+    by: dict[str, set[str]] = {}
+    for text in problems:
+        parts = text.split(": ")
+        subject = parts[0]
+        if len(parts) > 2 and parts[1].isidentifier() and parts[1][:1].isupper():  # a signal's
+            subject, verdict = f"{subject}.{parts[1]}", parts[2]
+        else:
+            verdict = parts[1].split(" (")[0] if len(parts) > 1 else "?"
+        by.setdefault(verdict, set()).add(subject)
+    out = []
+    for verdict, subjects in sorted(by.items()):
+        names = "every input" if len(subjects) >= len(INPUT_SPNS) else ", ".join(sorted(subjects))
+        out.append(f"{verdict}: {names}")
+    return "; ".join(out) or "—"
+
+
 def table(results: list[Result], scenarios: Sequence[str], detail: str = "dlc") -> str:
     """Markdown: one row per fault; states, DM1, diag and accuracy of ``detail`` (the
     fault-free figure in brackets), valid-while-wrong seconds of every scenario."""
@@ -507,7 +530,7 @@ def table(results: list[Result], scenarios: Sequence[str], detail: str = "dlc") 
             f, r.timeline, f"{valid:.0f}", _s(max(detects)) if detects else "—",
             _s(max(recovers)) if recovers else "—",
             dtc_summary(sorted({d for x in rs for d in x.new_dtcs})),
-            "; ".join(sorted({d for x in rs for d in x.diag})) or "—",
+            diag_summary({d for x in rs for d in x.diag}),
             _pct(*acc["lateral"]), _pct(*acc["longitudinal"]), _pct(*acc["vertical"]),
             (f"{acc['ltr'][0]:.3f} ({acc['ltr'][1]:.3f})" if not math.isnan(acc["ltr"][0]) else "n/a"),
             " / ".join(f"{by[(f, s)].wrong_s:.2f}" if (f, s) in by else "·" for s in scenarios),
@@ -526,7 +549,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--scenarios", nargs="*", default=sorted(SCENARIOS))
     ap.add_argument("--faults", nargs="*", help="only the faults whose name contains one of these")
     ap.add_argument("--no-diag", action="store_true", help="skip tyrewatch diag (faster)")
+    ap.add_argument("--save", type=Path, metavar="JSON", help="also write the results to JSON")
+    ap.add_argument("--load", type=Path, metavar="JSON", help="print the table of saved results, run nothing")
     args = ap.parse_args(argv)
+    if args.load is not None:
+        results = [Result(**r) for r in json.loads(args.load.read_text())]
+        print(table(results, list(dict.fromkeys(r.scenario for r in results))))
+        return 1 if any(not r.ok for r in results) else 0
     cases = [f for f in catalogue() if not args.faults or any(s in f.name for s in args.faults)]
     results = []
     for name in args.scenarios:
@@ -539,6 +568,8 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{name:15s} {fault.name:40s} valid {100 * r.valid_share:5.1f} % wrong {r.wrong_s:5.2f} s "
                   f"{r.timeline}", file=sys.stderr, flush=True)
             results.append(r)
+    if args.save is not None:
+        args.save.write_text(json.dumps([dataclasses.asdict(r) for r in results], indent=1))
     print(table(results, args.scenarios))
     failed = [r for r in results if not r.ok]
     for r in failed:

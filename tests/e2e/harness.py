@@ -49,6 +49,7 @@ DEFAULT_TIMEOUT = 900.0
 # Left between the command's own timeout and the hard kill: boot, `timeout -k`, power-off.
 GRACE = 45.0
 UML_MEMORY = "1G"
+GUEST_NICE = -5  # the guest's scheduling priority on the host (run_in_uml)
 # The guest starts from an empty environment; these are worth keeping. OPENBLAS_* is set
 # on processors where older OpenBLAS builds go wrong, and the guest runs on the same CPU.
 PASSED_NAMES = ("CI", "LANG", "LC_ALL", "TZ", "HOME")
@@ -377,6 +378,13 @@ def run_in_uml(command: Sequence[str], job: Path, timeout: float, command_timeou
             stderr=subprocess.STDOUT,
             start_new_session=True,
         )
+        # The guest runs a real-time daemon on one host CPU; in CI the rest of the suite runs
+        # on the other worker and, when it forks (tyrewatch batch's Dask workers, replays),
+        # would take the guest's CPU too: a starved guest's daemon falls seconds behind the
+        # bus. A higher priority (where permitted: root, CAP_SYS_NICE) keeps it a whole CPU;
+        # UML forks its guest processes after this, and they inherit it.
+        with contextlib.suppress(OSError):
+            os.setpriority(os.PRIO_PGRP, process.pid, GUEST_NICE)
         try:
             process.wait(timeout=timeout)
         except subprocess.TimeoutExpired:

@@ -272,3 +272,59 @@ def test_j1939acd_claims_an_address(peers: Peers, vcan: str) -> None:
     request, claim = recorded[:2]
     assert request == Frame(0x18EAFFFE, bytes([0x00, 0xEE, 0x00]))  # request for Address Claimed
     assert claim == Frame(0x18EEFF80, name.to_bytes(8, "little"))
+
+
+def test_buslink_drains_and_sends_what_python_can_would(peers: Peers, vcan: str) -> None:
+    """The daemon's link reads and writes the socket itself (one system call a frame,
+    buslink._SocketIO): frames, kernel time stamps and flags must be python-can's."""
+    from tyrewatch.config import BusConfig
+    from tyrewatch.daemon.buslink import BusLink, _SocketIO
+
+    link = BusLink(BusConfig(interface="socketcan", channel=vcan))
+    with can.Bus(interface="socketcan", channel=vcan) as reference:
+        assert link.open(time.time())
+        try:
+            assert isinstance(link._io, _SocketIO)  # the fast path is the one under test
+            assert link.drain(time.time()) == ([], None)  # nothing waiting: no wait, no error
+            dump = peers.candump(vcan)
+            for frame in SAMPLE:
+                peers.cansend(vcan, frame)
+            expected = [reference.recv(timeout=10) for _ in SAMPLE]
+            got, event = link.drain(time.time())
+            assert event is None
+            assert [Frame.from_message(m) for m in got] == SAMPLE
+            def attributes(m: can.Message | None) -> tuple[object, ...]:
+                assert m is not None
+                return m.timestamp, m.channel, m.dlc, m.is_extended_id, m.is_error_frame, m.is_fd
+
+            assert [attributes(m) for m in got] == [attributes(m) for m in expected]
+            assert all(m.is_rx for m in got) and link.counters["rx"] == len(SAMPLE)
+            # Sent: byte for byte on the bus, counted; the other socket hears them too.
+            assert all(link.send(f.to_message(), time.time()) for f in SAMPLE)
+            assert dump.wait_for(2 * len(SAMPLE))[len(SAMPLE):] == SAMPLE
+            assert link.counters["tx"] == len(SAMPLE) and link.counters["tx_errors"] == 0
+        finally:
+            link.close()
+
+
+def test_buslink_marks_the_link_down_on_enetdown_and_reopens(scratch_vcan: str) -> None:
+    from tyrewatch.config import BusConfig
+    from tyrewatch.daemon.buslink import BusLink
+
+    link = BusLink(BusConfig(interface="socketcan", channel=scratch_vcan))
+    assert link.open(time.time())
+    try:
+        set_link_up(scratch_vcan, False)
+        # The send fails with ENETDOWN: the link goes down, the frame is counted as an error.
+        assert not link.send(SAMPLE[0].to_message(), time.time())
+        assert link.state == "down" and "send failed" in (link.problem or "")
+        assert link.counters["tx_errors"] == 1
+        assert link.drain(time.time()) == ([], None)  # down: nothing, no new event
+        set_link_up(scratch_vcan, True)
+        assert link.poll(time.time() + 10) == "bus up" and link.state == "up"
+        with can.Bus(interface="socketcan", channel=scratch_vcan) as other:
+            assert link.send(SAMPLE[1].to_message(), time.time())
+            msg = other.recv(timeout=5)
+            assert msg is not None and Frame.from_message(msg) == SAMPLE[1]
+    finally:
+        link.close()

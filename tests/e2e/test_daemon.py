@@ -76,6 +76,7 @@ KILL_AFTER = 6.5  # s into the drive: mid-traffic, with most of the lane change 
 #: EstimateLog's flush policy (flush_seconds): a SIGKILL takes at most this much log time
 #: before the cycle in progress.
 FLUSH_SECONDS = 1.0
+LOG_TIMEOUT = 120.0  # s the kill may wait for the log to catch up (wait_until_logged)
 WATCHDOG_SECONDS = 1.0  # the NOTIFY_SOCKET test's WatchdogSec: pings every half of it
 #: How long after its cycle's last frame on the bus a WATCHDOG=1 may come: the cycle's
 #: DM1 and status work between the two (under a ms; tens of ms when the guest is starved).
@@ -161,6 +162,27 @@ class DriveRun:
     replayed: dict[int, dict[str, Any]]  # its tyrewatch replay --csv
 
 
+def wait_until_logged(daemon: Daemon, chunks: int, timeout: float) -> None:
+    """Until the daemon's MCAP has grown by CHUNKS flushes since this was called, at most
+    TIMEOUT s (then the log's state and the daemon's stderr are the failure).
+
+    On a quiet host each second of log time is flushed as the next begins; a guest starved
+    by a busy CI host (the rest of the suite on the other core) can fall seconds behind,
+    and the kill must come after chunks were written for the log to show what a kill
+    leaves. The file's size is watched, not its contents: reading it would take the CPU
+    the daemon is short of."""
+    path = daemon.mcap_file()
+    deadline = time.monotonic() + timeout
+    size, grown = path.stat().st_size, 0
+    while grown < chunks:
+        if time.monotonic() > deadline or not daemon.running:
+            raise AssertionError(f"the daemon's MCAP grew {grown} times in {timeout:g} s (to {size} bytes); "
+                                 f"{daemon.describe()}")
+        time.sleep(0.1)
+        now = path.stat().st_size
+        grown, size = grown + (now > size), now
+
+
 @pytest.fixture(scope="module")
 def drive(simulated: Callable[..., Path]) -> Path:
     return simulated("dlc", "--duration", f"{DRIVE_SECONDS:g}")
@@ -182,15 +204,21 @@ def drive_run(drive: Path, vcan: str, sync_channel: str,
             "NOTIFY_SOCKET": notify.address, "WATCHDOG_USEC": str(round(WATCHDOG_SECONDS * 1e6))})
         notify.wait_for("READY=1", START_TIMEOUT, daemon)
         player = peers.spawn(["canplayer", "-I", str(drive / "drive.log"), f"{vcan}=can0"])
-        time.sleep(KILL_AFTER)
+        time.sleep(KILL_AFTER - 2 * FLUSH_SECONDS)
         assert daemon.running and player.running, (daemon.describe(), player.describe())
+        wait_until_logged(daemon, 2, LOG_TIMEOUT)
         killed_at = daemon.kill()
         assert player.process.wait(60) == 0, player.describe()
         frames = list(record.update())
+        stderr = daemon.stderr()
     finally:
         notify.close()
         peers.close()
     contents = Contents.read(daemon.mcap_file())
+    # Every test of this module reads the log: without records, say why once, with the
+    # daemon's own account, rather than six unrelated-looking failures.
+    assert contents.forces, (f"the daemon's MCAP holds no estimate ({contents.stats}); "
+                             f"{len(frames)} frames from it on the bus; its stderr:\n{stderr}")
     replay = run_replay(daemon.mcap_file(), config, tmp / "replay.csv")
     replayed = read_replay_csv(tmp / "replay.csv") if replay.returncode == 0 else {}
     played = [f for f in map(parse_candump_line, read_log_lines(drive / "drive.log")) if f is not None]

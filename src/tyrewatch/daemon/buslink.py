@@ -26,6 +26,11 @@ import can
 
 from tyrewatch.config import BusConfig
 
+try:  # python-can's own frame codec for SocketCAN sockets (see _SocketIO)
+    from can.interfaces.socketcan.socketcan import SocketcanBus, build_can_frame, capture_message
+except ImportError:  # not on Linux
+    SocketcanBus = None  # type: ignore[assignment,misc]
+
 log = logging.getLogger("tyrewatch.bus")
 
 #: SocketCAN error-frame classes (linux/can/error.h), by bit of the error frame's id.
@@ -60,6 +65,7 @@ class BusLink:
         self.errors: Counter[str] = Counter()  # error frames by class
         self._backoff = BACKOFF_MIN
         self._retry_at = 0.0
+        self._io: _SocketIO | None = None
 
     # ------------------------------------------------------------------ open / close
     def open(self, now: float) -> bool:
@@ -85,6 +91,7 @@ class BusLink:
                 sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RCVBUF)
             except OSError as exc:
                 log.debug("SO_RCVBUF: %s", exc)
+        self._io = _SocketIO.wrap(self.bus)
         self.counters["opened"] += 1
         self.state, self.problem = "up", None
         self._backoff = BACKOFF_MIN
@@ -93,6 +100,7 @@ class BusLink:
 
     def close(self) -> None:
         bus, self.bus = self.bus, None
+        self._io = None
         if bus is not None:
             try:
                 bus.shutdown()
@@ -126,7 +134,7 @@ class BusLink:
         out: list[can.Message] = []
         if bus is None or self.state != "up":
             return out, None
-        recv = bus.recv
+        recv = self._io.recv if self._io is not None else bus.recv
         try:
             for _ in range(DRAIN_MAX):
                 msg = recv(0.0)
@@ -162,7 +170,10 @@ class BusLink:
             self.counters["tx_dropped_down"] += 1
             return False
         try:
-            bus.send(msg)
+            if self._io is not None:
+                self._io.send(msg)
+            else:
+                bus.send(msg)
         except Exception as exc:
             code = getattr(exc, "error_code", None) or getattr(exc, "errno", None)
             self.counters["tx_errors"] += 1
@@ -176,6 +187,57 @@ class BusLink:
             return False
         self.counters["tx"] += 1
         return True
+
+
+class _SocketIO:
+    """One system call a frame on a SocketCAN bus, where python-can's ``recv`` and ``send``
+    make two: each asks ``select`` first whether the socket is ready. The socket is made
+    non-blocking instead, and python-can's own ``capture_message`` / ``build_can_frame``
+    do the rest, so frames, time stamps and errors are exactly its own.
+
+    The loop drains every frame each cycle, so at 600-2 000 frames/s the ``select`` calls
+    are a third of reception's cost on a small ECU; in the User-Mode Linux guest of the
+    e2e tests, where a system call costs ~150-200 µs, they are ~10 % of its one CPU.
+    """
+
+    def __init__(self, bus: Any) -> None:
+        self.sock: socket.socket = bus.socket
+        self.channel = bus.channel
+        self._any_channel = bus.channel == ""
+        self.sock.setblocking(False)
+
+    @classmethod
+    def wrap(cls, bus: can.BusABC) -> _SocketIO | None:
+        if SocketcanBus is None or not isinstance(bus, SocketcanBus) or bus.filters:
+            return None  # other interfaces, and software filters python-can applies in recv
+        return cls(bus)
+
+    def recv(self, timeout: float = 0.0) -> can.Message | None:
+        """The next waiting frame, or None (``timeout`` is always 0: never waits)."""
+        try:
+            msg = capture_message(self.sock, self._any_channel)
+        except can.CanOperationError as exc:
+            if exc.error_code in (errno.EAGAIN, errno.EWOULDBLOCK):
+                return None
+            raise
+        if msg is not None and not msg.channel and self.channel:
+            msg.channel = self.channel
+        return msg
+
+    def send(self, msg: can.Message) -> None:
+        """Raises CanOperationError (with the errno) when the frame could not be queued;
+        EAGAIN (socket buffer full) is reported as ENOBUFS, the kernel's queue full."""
+        data = build_can_frame(msg)
+        try:
+            if self._any_channel and msg.channel:
+                sent = self.sock.sendto(data, (str(msg.channel),))
+            else:
+                sent = self.sock.send(data)
+        except OSError as exc:
+            code = errno.ENOBUFS if exc.errno in (errno.EAGAIN, errno.EWOULDBLOCK) else exc.errno
+            raise can.CanOperationError(f"Failed to transmit: {exc.strerror}", code) from exc
+        if sent != len(data):
+            raise can.CanOperationError("Transmit buffer full", errno.ENOBUFS)
 
 
 def _link_up(channel: str) -> bool:

@@ -81,13 +81,25 @@ class ImitationGuard:
         self.first_ns: int | None = None
         self.last_ns: int | None = None
         self.last_id: int | None = None
-        self._sent: deque[tuple[int, bytes]] = deque(maxlen=SENT_MEMORY)
+        self._sent: deque[tuple[int, bytes]] = deque()
+        # The same frames counted, so that a flood from our address costs a lookup per frame,
+        # not a scan of the last SENT_MEMORY.
+        self._sent_count: Counter[tuple[int, bytes]] = Counter()
         self._reported: set[tuple[str, int]] = set()
 
     def sent(self, msg: can.Message) -> None:
         """A frame we put on the bus (an echo of it is ours, not an imitation)."""
         if self.strict:
-            self._sent.append((msg.arbitration_id, bytes(msg.data)))
+            key = (msg.arbitration_id, bytes(msg.data))
+            sent, count = self._sent, self._sent_count
+            sent.append(key)
+            count[key] += 1
+            if len(sent) > SENT_MEMORY:
+                old = sent.popleft()
+                if count[old] == 1:
+                    del count[old]
+                else:
+                    count[old] -= 1
 
     def check(self, msg: can.Message, t_ns: int) -> bool:
         """True when ``msg`` imitates tyrewatch (counted; the caller must drop it)."""
@@ -103,7 +115,7 @@ class ImitationGuard:
             return False
         if can_id & 0xFF == self.address:
             if self.strict:
-                if (can_id, bytes(msg.data)) in self._sent:
+                if (can_id, bytes(msg.data)) in self._sent_count:
                     return False
             elif pgn in SENT_PGNS:
                 return False
