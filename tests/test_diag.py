@@ -655,3 +655,15 @@ def test_live_diag_of_a_bus_that_cannot_be_opened(drive: Path, tmp_path: Path) -
     code, out, err = cli("--config", str(config), "--seconds", "0.2")
     assert code == 1 and out == ""
     assert err.startswith("tyrewatch diag: error: cannot open socketcan twnone0") and err.count("\n") == 1
+
+
+def test_frames_without_a_usable_time_stamp_are_a_counted_warning(frames: list[can.Message]) -> None:
+    """A log reader may hand over a frame whose time is NaN or infinite (a damaged BLF):
+    diag does not fail on it, and says how many of the group's frames it could not use."""
+    bad = [copy(m, timestamp=t) for m, t in zip([m for m in frames if is_group(m, "ETC2")][:2],
+                                                (float("nan"), float("inf")), strict=True)]
+    report = analyse(list(frames) + bad)
+    r = row(report, "ETC2")
+    assert report.decoder_rejections["bad_timestamp"] == 2
+    assert "2 of 62 frames without a usable time stamp (not decoded)" in r.warnings
+    assert r.healthy and report.exit_status == 0

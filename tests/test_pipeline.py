@@ -192,3 +192,18 @@ def test_recorded_tx_frames_are_not_inputs(dlc: Path) -> None:
         pass
     assert p.frames_received == len(frames)
     assert p.decoder.counters["own_output"] == 0
+
+
+@pytest.mark.parametrize("stamp", [float("nan"), float("inf"), float("-inf"), 1e300])
+def test_a_frame_without_a_usable_time_is_counted_not_raised(dlc: Path, stamp: float) -> None:
+    """A reader or interface that hands over a frame with no finite time (a fuzzed BLF, a
+    driver's bug): it cannot be applied at a time nor logged at one; counted and dropped."""
+    log = RecordingLog()
+    p = Pipeline(load_config(dlc / "vehicle.toml"), log=log)
+    vdc2 = can.Message(arbitration_id=0x18F0090B, data=bytes(8), timestamp=stamp)
+    p.receive(vdc2)
+    assert p.decoder.counters["bad_timestamp"] == 1
+    assert log.calls["frame"] == [] and sum(p.decoder.decoded.values()) == 0
+    vdc2.timestamp = 100.0
+    p.receive(vdc2)  # the next good frame is taken as usual
+    assert len(log.calls["frame"]) == 1 and p.decoder.decoded["VDC2"] == 1

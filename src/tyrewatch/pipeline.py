@@ -70,6 +70,9 @@ class DeferredLog:
             write(*args)
 
 
+_MAX_TIME_NS = 1 << 63  # a log time tyrewatch writes (MCAP's are u64; below it for int64 readers)
+
+
 def frame_time_ns(msg: can.Message) -> int:
     """A frame's time in ns; logs and kernel timestamps carry microseconds, and rounding
     there makes a live run and its recording agree to the nanosecond."""
@@ -140,7 +143,13 @@ class Pipeline:
         sees the same times live as in the replay of the log. A frame that imitates
         tyrewatch (:mod:`tyrewatch.j1939.imitation`) is logged and counted, never decoded."""
         self.frames_received += 1
-        t_ns = frame_time_ns(msg)
+        try:
+            t_ns = frame_time_ns(msg)
+        except (ValueError, OverflowError, TypeError):  # NaN, ±inf, None: no time to apply it at
+            t_ns = -1
+        if not 0 <= t_ns < _MAX_TIME_NS:  # nor one an MCAP log time (u64 ns) can hold
+            self.decoder.counters["bad_timestamp"] += 1
+            return
         msg.timestamp = t_ns / 1e9
         can_id = msg.arbitration_id
         if self.log is not None:

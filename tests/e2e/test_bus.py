@@ -7,6 +7,7 @@ from __future__ import annotations
 import errno
 import itertools
 import socket
+import subprocess
 import threading
 import time
 from pathlib import Path
@@ -326,5 +327,40 @@ def test_buslink_marks_the_link_down_on_enetdown_and_reopens(scratch_vcan: str) 
             assert link.send(SAMPLE[1].to_message(), time.time())
             msg = other.recv(timeout=5)
             assert msg is not None and Frame.from_message(msg) == SAMPLE[1]
+    finally:
+        link.close()
+
+
+def test_buslink_counts_frames_the_kernel_dropped_for_a_full_buffer(peers: Peers, scratch_vcan: str) -> None:
+    """A loop that does not drain in time loses frames in the kernel; the link reports
+    how many (SK_MEMINFO_DROPS): what it drained and what it reports dropped add up to
+    what was sent."""
+    from tyrewatch.config import BusConfig
+    from tyrewatch.daemon.buslink import BusLink
+
+    sent = 3000  # ~4 ms of work for cangen; far more than the guest's buffer holds
+    link = BusLink(BusConfig(interface="socketcan", channel=scratch_vcan))
+    assert link.open(time.time())
+    try:
+        assert link.socket_drops() == 0
+        # A small buffer, so that the burst overflows it whatever rmem_max allows.
+        assert link.bus is not None
+        link.bus.socket.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+        subprocess.run(["cangen", scratch_vcan, "-g", "0", "-n", str(sent), "-e", "-L", "8"], check=True,
+                       timeout=60)
+        drained = 0
+        while True:
+            got, event = link.drain(time.time())
+            assert event is None
+            if not got:
+                break
+            drained += len(got)
+        dropped = link.socket_drops()
+        assert dropped > 0 and drained > 0
+        assert drained + dropped == sent
+        assert link.counters["rx_overflow"] == dropped and link.counters["rx"] == drained
+        # Kept across a reopen (the count is the link's, not one socket's).
+        link.close()
+        assert link.open(time.time()) and link.socket_drops() == dropped
     finally:
         link.close()

@@ -79,8 +79,11 @@ FLUSH_SECONDS = 1.0
 LOG_TIMEOUT = 120.0  # s the kill may wait for the log to catch up (wait_until_logged)
 WATCHDOG_SECONDS = 1.0  # the NOTIFY_SOCKET test's WatchdogSec: pings every half of it
 #: How long after its cycle's last frame on the bus a WATCHDOG=1 may come: the cycle's
-#: DM1 and status work between the two (under a ms; tens of ms when the guest is starved).
-SEND_SLACK = 0.05
+#: DM1, its MCAP records (once a second with a chunk's compression and write) and its
+#: status work between the two. Under a ms on a quiet host; 118 ms seen in a guest starved
+#: by the rest of the suite on a 2-CPU host. A quarter of a second still tells the loop's
+#: ping from one a timer sent: those come anywhere in the 0.5 s between pings.
+SEND_SLACK = 0.25
 REQUESTER = 0xF9  # J1939's off-board diagnostic-service tool #1
 LAT_PGN = database().group("TFE_LAT").pgn
 

@@ -17,6 +17,7 @@ from __future__ import annotations
 import errno
 import logging
 import socket
+import sys
 from collections import Counter
 from collections.abc import Callable
 from pathlib import Path
@@ -45,6 +46,10 @@ BACKOFF_MAX = 5.0  # s
 #: Frames taken from the interface in one cycle at most (a full 1 Mbit/s bus brings ~80
 #: per 10 ms): the rest wait for the next cycle rather than stretch this one.
 DRAIN_MAX = 2_000
+#: linux/socket.h SO_MEMINFO: the socket's memory figures, u32 each; the ninth
+#: (SK_MEMINFO_DROPS) counts frames the kernel dropped because the receive buffer was full.
+SO_MEMINFO = 55
+_MEMINFO_DROPS = 8
 
 
 def error_classes(msg: can.Message) -> list[str]:
@@ -66,6 +71,8 @@ class BusLink:
         self._backoff = BACKOFF_MIN
         self._retry_at = 0.0
         self._io: _SocketIO | None = None
+        self._drops_before = 0  # frames the kernel dropped on the sockets closed before this one
+        self._drops_now = 0  # ... and on this one, at the last look
 
     # ------------------------------------------------------------------ open / close
     def open(self, now: float) -> bool:
@@ -99,6 +106,9 @@ class BusLink:
         return True
 
     def close(self) -> None:
+        self.socket_drops()
+        self._drops_before += self._drops_now
+        self._drops_now = 0
         bus, self.bus = self.bus, None
         self._io = None
         if bus is not None:
@@ -161,6 +171,24 @@ class BusLink:
                     self.errors[cls] += 1
         self.counters["rx"] += len(frames)
         return frames
+
+    def socket_drops(self) -> int:
+        """Frames the kernel dropped since the first open because the loop had not drained
+        the receive buffer in time (``counters["rx_overflow"]``, updated here). One system
+        call (SO_MEMINFO): call it once a report, not once a frame. Interfaces without a
+        socket report 0 (python-can's virtual bus queue has no bound)."""
+        sock = getattr(self.bus, "socket", None)
+        if sock is not None:
+            try:
+                raw = sock.getsockopt(socket.SOL_SOCKET, SO_MEMINFO, 4 * (_MEMINFO_DROPS + 1))
+            except OSError:
+                raw = b""
+            if len(raw) >= 4 * (_MEMINFO_DROPS + 1):
+                at = 4 * _MEMINFO_DROPS
+                self._drops_now = int.from_bytes(raw[at:at + 4], sys.byteorder)
+        total = self._drops_before + self._drops_now
+        self.counters["rx_overflow"] = total
+        return total
 
     def send(self, msg: can.Message, now: float) -> bool:
         """Send one frame; False (counted) if it could not be. A send error that means the

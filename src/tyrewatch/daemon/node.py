@@ -77,6 +77,7 @@ class Daemon:
         self._pending: list[can.Message] = []
         self.late_cycles = 0  # computed after their deadline had passed: logged, not sent
         self.late_frames = 0  # reached the loop after the cycle they belong to had run
+        self._reported_drops = 0  # kernel receive-buffer drops already warned about
         self._ready_sent = False
         self._status_text = ""
         self._log_error: str | None = None
@@ -223,6 +224,13 @@ class Daemon:
 
     def _diagnostics(self) -> dict[str, Any]:
         link = self.link
+        drops = link.socket_drops()
+        if drops > self._reported_drops:
+            log.warning("%d input frames dropped by the kernel in the last report period (%d in all): "
+                        "the loop did not drain the receive buffer in time (loop.missed_deadlines "
+                        "and bus.rx_overflow in /diagnostics; docs/deploy.md: net.core.rmem_max)",
+                        drops - self._reported_drops, drops)
+            self._reported_drops = drops
         return {"loop": self._loop_figures(), "j1939": self.node.diagnostics(),
                 "bus": {"state": link.state, "problem": link.problem, **link.counters,
                         "error_frames": dict(link.errors)}}

@@ -64,7 +64,7 @@ LOAD_WARNING = 70.0  # %: J1939 networks are planned for well under this
 PROTOCOL_NAMES = {PGN_TP_CM: "TP.CM", PGN_TP_DT: "TP.DT"}
 #: Groups sent cyclically and also on change (INTERFACE.md section 2).
 ON_CHANGE = frozenset({STATUS_GROUP})
-_REJECTIONS_OF_AN_INPUT = ("short_dlc", "wrong_source", "conflicting_source", "malformed")
+_REJECTIONS_OF_AN_INPUT = ("short_dlc", "bad_timestamp", "wrong_source", "conflicting_source", "malformed")
 
 
 @dataclass(frozen=True)
@@ -406,6 +406,9 @@ class Analyzer:
             if short:
                 text = f"{short} of {frames} frames too short to decode"
                 (problems if short >= MISSING_VALUES_LIMIT * frames else warnings).append(text)
+            bad_time = rejected.get("bad_timestamp", 0)
+            if bad_time:
+                warnings.append(f"{bad_time} of {frames} frames without a usable time stamp (not decoded)")
             for r in signals:
                 if signal_problem(r):
                     problems.append(f"{r.name}: {r.verdict.replace('_', ' ')}: {r.detail}")
