@@ -201,12 +201,14 @@ class Daemon:
     """``tyrewatch run --config CONFIG [--mcap DIR]`` as a managed peer."""
 
     def __init__(self, peers: Peers, config: Path, mcap: Path | None = None,
-                 env: dict[str, str] | None = None) -> None:
+                 env: dict[str, str] | None = None, command: Sequence[str] | None = None) -> None:
         # `env` rather than Popen(env=...), which a Peer does not take: `env` execs, so
         # the peer's pid is tyrewatch's and signals sent to it reach the daemon itself.
+        # COMMAND replaces the whole command line (it must exec tyrewatch in the end).
         assignments = [f"{k}={v}" for k, v in (env or {}).items()]
-        argv = [*(["env", *assignments] if assignments else []), sys.executable, "-m", "tyrewatch", "run",
-                "--config", str(config), *(["--mcap", str(mcap)] if mcap is not None else [])]
+        argv = list(command) if command is not None else [
+            *(["env", *assignments] if assignments else []), sys.executable, "-m", "tyrewatch", "run",
+            "--config", str(config), *(["--mcap", str(mcap)] if mcap is not None else [])]
         self.mcap = mcap
         self.peer: Peer = peers.spawn(argv, name="tyrewatch")
 
