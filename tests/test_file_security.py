@@ -105,6 +105,17 @@ def test_replay_outputs_are_0640_whatever_the_umask(tmp_path, capsys):
     assert mode(tmp_path / "e.mcap") == FILE_MODE and mode(tmp_path / "e.csv") == FILE_MODE
 
 
+def test_simulated_recordings_are_0640_whatever_the_umask(tmp_path, capsys):
+    # drive.log, drive.mcap and truth.csv are recordings like the daemon's; the config
+    # beside them is the user's to share.
+    with umask(0):
+        code = main(["simulate", "dlc", "--duration", "1", "--out", str(tmp_path / "sim"), "--quiet"])
+    assert code == 0, capsys.readouterr().err
+    for name in ("drive.log", "drive.mcap", "truth.csv"):
+        assert mode(tmp_path / "sim" / name) == FILE_MODE, name
+    assert (tmp_path / "sim" / "drive.log").read_text().startswith("(")  # still candump -L text
+
+
 def test_the_daemon_writes_its_log_0640_under_umask_0(tmp_path):
     # The real console script as systemd starts it (without UMask=0077, the worst case).
     cfg = tmp_path / "virtual.toml"

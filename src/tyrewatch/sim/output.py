@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import io
 import math
 from pathlib import Path
 
@@ -9,7 +10,7 @@ import can
 import numpy as np
 
 from tyrewatch import __version__
-from tyrewatch.mcaplog import McapLog
+from tyrewatch.mcaplog import McapLog, create_private
 from tyrewatch.sim.run import DT, SimResult
 from tyrewatch.sim.scenarios import Scenario
 from tyrewatch.sim.sensors import EPOCH_NS, Frame
@@ -87,7 +88,7 @@ def truth_table(res: SimResult) -> dict[str, np.ndarray]:
 def write_truth_csv(table: dict[str, np.ndarray], path: Path) -> None:
     names = list(table)
     cols = [table[n] for n in names]
-    with path.open("w", encoding="ascii", newline="\n") as f:
+    with io.TextIOWrapper(create_private(path), encoding="ascii", newline="\n") as f:
         f.write(",".join(names) + "\n")
         for row in zip(*cols, strict=True):
             f.write(str(int(row[0])) + "," + ",".join(f"{x:.7g}" for x in row[1:]) + "\n")
@@ -106,8 +107,10 @@ def read_truth_csv(path: Path) -> dict[str, np.ndarray]:
 
 
 def write_candump(frames: list[Frame], path: Path, channel: str = "can0") -> None:
-    """candump -L format, written by python-can's own writer."""
-    with can.CanutilsLogWriter(str(path), channel=channel) as writer:
+    """candump -L format, written by python-can's own writer (to a file created as the
+    daemon's logs are: 0640 or stricter whatever the umask)."""
+    with io.TextIOWrapper(create_private(path), encoding="ascii", newline="\n") as f, \
+            can.CanutilsLogWriter(f, channel=channel) as writer:
         for f in frames:
             writer.on_message_received(can.Message(
                 timestamp=f.timestamp_ns / 1e9, arbitration_id=f.arbitration_id,
@@ -115,7 +118,7 @@ def write_candump(frames: list[Frame], path: Path, channel: str = "can0") -> Non
 
 
 def write_mcap(frames: list[Frame], path: Path, config_text: str, command: str) -> None:
-    with path.open("wb") as stream:
+    with create_private(path) as stream:
         log = McapLog(stream)
         log.metadata("tyrewatch", {"version": __version__, "config": config_text,
                                    "command_line": command})
