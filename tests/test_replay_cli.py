@@ -420,3 +420,43 @@ def test_to_bus_plays_the_log_at_its_pace(drive: Path, work: Path, capsys):
     assert m is not None, played
     assert float(m[1]) >= span - 0.01
     assert counts == f"  frames       {len(frames)} read, 1 not played (sent in the log, or error frames)"
+
+
+# ---------------------------------------------------------------------- silences
+
+
+def test_a_clock_that_jumped_forward_for_good_is_cut_not_stepped(drive: Path, work: Path):
+    """A day's jump of the recorder's clock 4 s into the drive: replay steps the first
+    MAX_SILENCE_NS of the silence (every input goes stale, the estimate to fault, as the
+    daemon's did live), cuts the rest (it would be 8.6 million cycles of n/a), says so,
+    and the estimate is valid again after the jump."""
+    from tyrewatch.commands.replay import _utc
+    from tyrewatch.replay import MAX_SILENCE_NS
+
+    lines = (drive / "drive.log").read_text().splitlines()
+    t0 = stamp(lines[0])
+    day = 86_400.0
+    jumped = work / "jumped.log"
+    jumped.write_text("".join(
+        (f"({stamp(s) + day:.6f}){s[s.index(')') + 1:]}" if stamp(s) >= t0 + 4.0 else s) + "\n"
+        for s in lines))
+    r = replay(jumped, drive / "vehicle.toml", work / "jumped.csv")
+    assert r.code == 0, r.stderr
+    times = np.array([int(row[0]) for row in rows(r.csv)])
+    states = [row[-1] for row in rows(r.csv)]
+    silence = MAX_SILENCE_NS // PERIOD_NS
+    # 8 s of drive, plus the stepped part of the silence, plus one cycle before the frames resume.
+    assert abs(len(times) - (800 + silence + 1)) <= 3, len(times)
+    before, after = times < (t0 + 4.0) * 1e9 + MAX_SILENCE_NS + PERIOD_NS, times > (t0 + day) * 1e9
+    assert before.sum() + after.sum() == len(times)
+    gap = np.diff(times)
+    assert sorted(set(gap.tolist()))[:1] == [PERIOD_NS] and (gap > PERIOD_NS).sum() == 1
+    assert "fault" in {s for s, b in zip(states, before, strict=True) if b}  # stale inputs, as live
+    tail = [s for s, a in zip(states, after, strict=True) if a]
+    assert tail[-100:] == ["valid"] * 100, tail[-120:]  # back after the re-convergence
+    assert all(math.isfinite(float(x)) for row in rows(r.csv) for x in row[1:-1] if x)
+    cut = (times[after][0] - times[before][-1] - PERIOD_NS) / 1e9
+    assert abs(cut - (day - MAX_SILENCE_NS / 1e9)) < 0.05
+    assert line(r.stdout, "silences") == (
+        f"  silences     1 without frames for over {MAX_SILENCE_NS / 1e9:g} s: {cut:.1f} s of cycles not "
+        f"computed (the longest {cut:.1f} s from {_utc(int(times[before][-1]) + PERIOD_NS)})")

@@ -119,6 +119,8 @@ class Pipeline:
         #: for only when a /diagnostics message is due: computing them costs the daemon's
         #: loop more than the record itself.
         self.extra_diagnostics: Callable[[], dict[str, Any]] | None = None
+        #: (first, resumed) cycle instants of each silence replay cut (step_by_log_time)
+        self.silences: list[tuple[int, int]] = []
         # group → signal → time (ns) of the last frame carrying that signal's error code
         self._errors: dict[str, dict[str, int]] = {}
         # Frames imitating tyrewatch are dropped before the decoder. Strict (every frame from
@@ -268,4 +270,5 @@ def replay_frames(messages: Iterable[can.Message], pipeline: Pipeline) -> Iterat
     rx = (m for m in messages if m.is_rx)
     yield from step_by_log_time(rx, pipeline.period_ns, pipeline.receive, cycle,
                                 bad_timestamp=lambda: pipeline.decoder.counters.update(["bad_timestamp"]),
-                                guard_ns=APPLY_GUARD_NS)
+                                guard_ns=APPLY_GUARD_NS,
+                                silence=lambda start, end: pipeline.silences.append((start, end)))

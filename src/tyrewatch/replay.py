@@ -24,15 +24,28 @@ T = TypeVar("T")
 #: time, so the daemon applies every frame in the cycle that replay of its log applies it
 #: in, and the two compute the same estimates. Every replay path uses it.
 APPLY_GUARD_NS = 1_000_000
+#: Longest silence in a log that replay steps through cycle by cycle (step_by_log_time):
+#: as --to-bus's SKIP_GAP_S. Past a few seconds every input is stale and the estimate in
+#: fault; a minute of that shows it, and a longer gap adds only cycles of n/a.
+MAX_SILENCE_NS = 60_000_000_000
 
 
 def step_by_log_time(messages: Iterable[can.Message], period_ns: int,
                      receive: Callable[[can.Message], None], cycle: Callable[[int], T],
                      bad_timestamp: Callable[[], None] = lambda: None,
-                     guard_ns: int = APPLY_GUARD_NS) -> Iterator[tuple[int, T]]:
+                     guard_ns: int = APPLY_GUARD_NS, max_silence_ns: int | None = None,
+                     silence: Callable[[int, int], None] = lambda start, end: None,
+                     ) -> Iterator[tuple[int, T]]:
     """Interleave ``receive(frame)`` and ``cycle(t_ns)`` in log time: every cycle on the
     ``period_ns`` grid from the first frame to the last sees exactly the frames stamped
-    up to ``guard_ns`` before its instant. Yields (t_ns, what ``cycle`` returned)."""
+    up to ``guard_ns`` before its instant. Yields (t_ns, what ``cycle`` returned).
+
+    A silence (no frame) longer than ``max_silence_ns`` (default ``MAX_SILENCE_NS``) is
+    stepped through for that long only: ``silence(first, resumed)`` is told the cycle
+    instants the cut leaves out, and the cycles go on at the grid point where the next
+    frame is due (the estimator takes one long step). A log whose clock jumped forward
+    for good would otherwise take a cycle per 10 ms of the jump (a year: 3 × 10⁹ cycles)."""
+    limit = MAX_SILENCE_NS if max_silence_ns is None else max_silence_ns
     next_ns: int | None = None
     for msg in messages:
         ts = msg.timestamp
@@ -46,6 +59,17 @@ def step_by_log_time(messages: Iterable[can.Message], period_ns: int,
         ts_ns += guard_ns
         if next_ns is None:
             next_ns = -(-ts_ns // period_ns) * period_ns
+        elif ts_ns - next_ns > limit:
+            # The silence began at the last frame: its first ``limit`` is stepped (the
+            # estimate goes stale, then to fault, as it did live), the rest is cut.
+            stop = next_ns + limit
+            while next_ns < stop:
+                yield next_ns, cycle(next_ns)
+                next_ns += period_ns
+            resumed = -(-ts_ns // period_ns) * period_ns - period_ns
+            if resumed > next_ns:
+                silence(next_ns, resumed)
+                next_ns = resumed
         while ts_ns > next_ns:
             yield next_ns, cycle(next_ns)
             next_ns += period_ns

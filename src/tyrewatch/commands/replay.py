@@ -209,6 +209,7 @@ def _estimate(args: argparse.Namespace, config: Config, source: LogSource,
 
 def _report(args: argparse.Namespace, source: LogSource, pipeline: Pipeline, summary: Summary,
             sent_in_log: int) -> list[str]:
+    from tyrewatch.replay import MAX_SILENCE_NS
     from tyrewatch.summary import decoder_lines
 
     stats = source.stats
@@ -221,6 +222,12 @@ def _report(args: argparse.Namespace, source: LogSource, pipeline: Pipeline, sum
         lines[-2] += f" ({sent_in_log} marked sent in the log: not inputs)"
     lines.append(f"  skipped      {stats.describe(source.unit)}")
     lines += [f"               {p}" for p in stats.problems]
+    if pipeline.silences:
+        cut = sum(b - a for a, b in pipeline.silences) / 1e9
+        longest = max(pipeline.silences, key=lambda s: s[1] - s[0])
+        lines.append(f"  silences     {len(pipeline.silences)} without frames for over "
+                     f"{MAX_SILENCE_NS / 1e9:g} s: {cut:.1f} s of cycles not computed (the longest "
+                     f"{(longest[1] - longest[0]) / 1e9:.1f} s from {_utc(longest[0])})")
     lines += summary.lines()
     return lines
 
