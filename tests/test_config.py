@@ -308,6 +308,10 @@ BROKEN: list[tuple[str, Callable[[dict], None], str, str]] = [
     ("bellow-area", _axle(1, "bellow_area", 35.0), "axle[1].bellow_area", "out of range"),
     ("rate-low", _set("estimator", "rate_hz", 5), "estimator.rate_hz", "10..1000 Hz"),
     ("rate-high", _set("estimator", "rate_hz", 2000.0), "estimator.rate_hz", "out of range"),
+    ("method", _set("estimator", "method", "ekf"), "estimator.method", "not one of"),
+    ("k3-in-kN", _set("estimator", "observer_k3", 200.0), "estimator.observer_k3", "out of range"),
+    ("tau-in-ms", _set("estimator", "smo_tau", 20.0), "estimator.smo_tau", "at most 1 s"),
+    ("trail-negative", _set("estimator", "tyre_trail", -0.01), "estimator.tyre_trail", "out of range"),
     ("address-null", _set("bus", "preferred_address", 254), "bus.preferred_address", "0..253"),
     ("address-negative", _set("bus", "sensor_node_address", -1), "bus.sensor_node_address", "0..253"),
     ("bitrate", _set("bus", "bitrate", 400000), "bus.bitrate", "not one of"),
@@ -509,3 +513,44 @@ def test_daemon_table_errors(table: dict, message: str):
     data = base()
     data["daemon"] = table
     assert message in problems_of(data)
+
+
+# ---------------------------------------------------------------- [estimator] tuning
+
+
+def test_estimator_tuning_keys_reach_the_estimator(tmp_path: Path):
+    """docs/tuning.md's constants are config keys: each value given lands in the
+    estimator that the daemon, replay and batch build (Pipeline), and the defaults are
+    exactly the estimator's own."""
+    from tyrewatch.estimator.core import EstimatorParams
+    from tyrewatch.estimator.observer import SquareSuperTwistingObserver, SquareVariableGainSMO
+    from tyrewatch.pipeline import Pipeline
+
+    defaults = EstimatorConfig()
+    params = EstimatorParams.from_config(load_config(write(tmp_path, base())))
+    for name in ("method", "roll_gradient", "tyre_trail", "cornering_coefficient", "observer_k1",
+                 "observer_k3", "smo_k_min", "smo_k_rel", "smo_tau"):
+        assert getattr(params, name) == getattr(defaults, name), name
+    data = base()
+    data["estimator"].update(observer_k1=4500.0, observer_k3=3.0e5, roll_gradient=0.12, tyre_trail=0.05,
+                             cornering_coefficient=6.0)
+    est = Pipeline(load_config(write(tmp_path, data))).estimator
+    assert isinstance(est.observer, SquareSuperTwistingObserver)
+    assert (est.observer.k1, est.observer.k3) == (4500.0, 3.0e5)
+    assert (est.p.roll_gradient, est.p.tyre_trail, est.p.cornering_coefficient) == (0.12, 0.05, 6.0)
+    data["estimator"].update(method="smo", smo_k_min=1.5e5, smo_k_rel=10, smo_tau=0.03)
+    est = Pipeline(load_config(write(tmp_path, data))).estimator
+    assert isinstance(est.observer, SquareVariableGainSMO)
+    assert (est.observer.k_min, est.observer.k_rel, est.observer.tau) == (1.5e5, 10.0, 0.03)
+    # A keyword of the caller's (the accuracy bench's peers) still wins over the file.
+    assert Pipeline(load_config(write(tmp_path, data)), method="kalman").estimator.p.method == "kalman"
+
+
+def test_check_config_names_the_observer_and_only_the_constants_that_were_tuned(tmp_path: Path):
+    data = base()
+    p = check_config(write(tmp_path, data))
+    assert p.returncode == 0, p.stdout + p.stderr
+    assert "  estimator  100 Hz, super-twisting observer\n" in p.stdout
+    data["estimator"].update(method="smo", smo_tau=0.03, observer_k3=2.0e5)  # k3 as the default: not listed
+    p = check_config(write(tmp_path, data))
+    assert "  estimator  100 Hz, smo observer; tuned: smo_tau 0.03 s\n" in p.stdout, p.stdout

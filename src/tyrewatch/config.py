@@ -110,6 +110,20 @@ SENSOR_HEIGHT = (0.0, 4.0)  # m above the ground (4 m: the tallest legal vehicle
 AXLE_POSITION_TOL = 0.001  # m, front/rear position against the unit geometry
 AXLE_GROUP_TOL = 0.02  # m, mean trailer axle position against cog_to_axle_group
 RATE_HZ = (10.0, 1000.0)
+ESTIMATOR_METHODS = ("super_twisting", "smo", "kalman", "least_squares")
+#: [estimator] tuning keys: (name, plausible range, unit). The ranges are an order of
+#: magnitude or so around the defaults: wider than any truck needs, narrow enough to
+#: catch a unit mistake (kN for N, ms for s).
+ESTIMATOR_TUNING = (
+    ("roll_gradient", (0.02, 1.0), "rad/g"),
+    ("tyre_trail", (0.0, 0.3), "m"),
+    ("cornering_coefficient", (1.0, 20.0), "1/rad"),
+    ("observer_k1", (10.0, 1.0e6), "N^0.5/s"),
+    ("observer_k3", (1.0e3, 1.0e8), "N/s^2"),
+    ("smo_k_min", (1.0e3, 1.0e8), "N/s"),
+    ("smo_k_rel", (0.0, 1.0e3), "1/s"),
+    ("smo_tau", (0.0, 1.0), "s"),
+)
 REALTIME_PRIORITY = (0, 99)  # SCHED_FIFO priorities; 0 = normal scheduling
 SEGMENT_SECONDS = (10.0, 86400.0)
 FLEET_AXLE_LOAD = (1000.0, 30000.0)  # kg: [fleet] legal axle limits and the wear reference axle
@@ -139,7 +153,21 @@ class BusConfig:
 
 @dataclass(frozen=True)
 class EstimatorConfig:
+    """The estimator's own constants (docs/tuning.md: what each is and how to choose it
+    for another truck). Only ``rate_hz`` is in INTERFACE.md §3; the rest are proposed
+    there. Defaults: ``tyrewatch.estimator.core.EstimatorParams``'s, the values the bundled
+    scenarios were tuned with."""
+
     rate_hz: float = 100.0
+    method: str = "super_twisting"  # super_twisting | smo | kalman | least_squares
+    roll_gradient: float = 0.16  # rad per g: the prior of the learned roll gradient
+    tyre_trail: float = 0.045  # m
+    cornering_coefficient: float = 5.5  # 1/rad, an axle's cornering stiffness per N of load
+    observer_k1: float = 3.0e3  # super-twisting, N^½/s
+    observer_k3: float = 2.0e5  # super-twisting, N/s²
+    smo_k_min: float = 2.0e5  # variable-gain SMO, N/s
+    smo_k_rel: float = 25.0  # variable-gain SMO, 1/s
+    smo_tau: float = 0.02  # variable-gain SMO's equivalent-value filter, s
 
 
 @dataclass(frozen=True)
@@ -579,7 +607,11 @@ def _can_interfaces() -> frozenset[str]:
 
 def _read_estimator(problems: list[Problem], raw: Any) -> _Table:
     t = _Table(problems, "estimator", raw)
-    t.number("rate_hz", RATE_HZ, "Hz", required=False, default=EstimatorConfig().rate_hz)
+    d = EstimatorConfig()
+    t.number("rate_hz", RATE_HZ, "Hz", required=False, default=d.rate_hz)
+    t.string("method", required=False, default=d.method, choices=ESTIMATOR_METHODS)
+    for name, limits, unit in ESTIMATOR_TUNING:
+        t.number(name, limits, unit, required=False, default=getattr(d, name))
     t.unknown_keys()
     return t
 

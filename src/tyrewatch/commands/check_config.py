@@ -56,7 +56,7 @@ def summary(config: Config) -> list[str]:
         f"{config.path}: OK",
         f"  bus        {bus.interface} {bus.channel}, {bus.bitrate // 1000} kbit/s, {mode}, "
         f"address 0x{bus.preferred_address:02X}, NAME identity {bus.name_identity}, {sensor_node}",
-        f"  estimator  {config.estimator.rate_hz:g} Hz",
+        f"  estimator  {_estimator(config)}",
         f"  daemon     {_daemon(config)}",
         f"  tractor    {tr.mass:.0f} kg, yaw inertia {tr.yaw_inertia:.0f} kg m², "
         f"wheelbase {tr.cog_to_front_axle + tr.cog_to_rear_axle:.3f} m "
@@ -82,6 +82,17 @@ def summary(config: Config) -> list[str]:
     lines.append(f"  sum of the static axle loads {total / 1000:.1f} kN "
                  f"= {total / 9.81:.0f} kg × g (gross {gross:.0f} kg)")
     return lines
+
+
+def _estimator(config: Config) -> str:
+    """The rate and the method; a tuning constant only where it is not the default."""
+    from tyrewatch.config import ESTIMATOR_TUNING, EstimatorConfig
+
+    e, default = config.estimator, EstimatorConfig()
+    text = f"{e.rate_hz:g} Hz, {e.method.replace('_', '-')} observer"
+    changed = [f"{name} {getattr(e, name):g} {unit}" for name, _, unit in ESTIMATOR_TUNING
+               if getattr(e, name) != getattr(default, name)]
+    return text + (f"; tuned: {', '.join(changed)}" if changed else "")
 
 
 def _daemon(config: Config) -> str:

@@ -84,14 +84,28 @@ class EstimatorParams:
     # The observer: super_twisting (default: the most accurate on lateral forces across
     # the bundled scenarios, docs/accuracy.md) | smo (the paper's) | kalman | least_squares.
     method: str = "super_twisting"
+    # The observers' gains (docs/tuning.md): super-twisting k1 (N^½/s) and k3 (N/s²); the
+    # variable-gain SMO's k_min (N/s), k_rel (1/s) and equivalent-value filter tau (s).
+    observer_k1: float = 3.0e3
+    observer_k3: float = 2.0e5
+    smo_k_min: float = 2.0e5
+    smo_k_rel: float = 25.0
+    smo_tau: float = 0.02
 
     @classmethod
     def from_config(cls, cfg: Any, **overrides: Any) -> EstimatorParams:
         """From a parsed config: a mapping with [tractor], [trailer], [[axle]] (as
-        tomllib gives it) or an object with those attributes."""
+        tomllib gives it) or an object with those attributes; the tuning constants from
+        its [estimator] table where it has them (``overrides`` win)."""
 
         def part(name: str) -> Any:
             return cfg[name] if isinstance(cfg, Mapping) else getattr(cfg, name)
+
+        est = (cfg.get("estimator", {}) if isinstance(cfg, Mapping) else getattr(cfg, "estimator", None))
+        for name in _TUNING_KEYS:
+            value = est.get(name) if isinstance(est, Mapping) else getattr(est, name, None)
+            if value is not None and name not in overrides:
+                overrides[name] = value
 
         tractor, trailer = part("tractor"), part("trailer")
         axles_raw = part("axle") if isinstance(cfg, Mapping) else part("axles")
@@ -168,9 +182,9 @@ class Estimator:
         self.square = dyn.SquareSystem(rp, p.tyre_trail)
         scale_sq = [float(self.scale[k]) for k in dyn.SQUARE_ROWS]
         if p.method == "super_twisting":
-            self.observer: Any = SquareSuperTwistingObserver(scale_sq)
+            self.observer: Any = SquareSuperTwistingObserver(scale_sq, p.observer_k1, p.observer_k3)
         elif p.method == "smo":
-            self.observer = SquareVariableGainSMO(scale_sq)
+            self.observer = SquareVariableGainSMO(scale_sq, p.smo_k_min, p.smo_k_rel, p.smo_tau)
         elif p.method == "kalman":
             self.observer = RandomWalkKalman()
         elif p.method == "least_squares":
@@ -730,6 +744,9 @@ _MAPPED_GROUPS = frozenset((*GROUPS, "CCVS1"))  # what InputMap takes (CCVS1: it
 _NO_LTR = (math.nan, math.nan)
 _GATE_TOL = GATE_TOL_X1.tolist()
 _ALL_REQUIRED: Mapping[str, bool] = {}
+#: EstimatorParams fields a config's [estimator] table may set (config.EstimatorConfig).
+_TUNING_KEYS = ("method", "roll_gradient", "tyre_trail", "cornering_coefficient", "observer_k1",
+                "observer_k3", "smo_k_min", "smo_k_rel", "smo_tau")
 #: What each unit's bias learning (roll, accelerometers) needs: its yaw rate and wheels
 #: (signal, its group's nominal cycle), fresh and not found erratic; then what each unit's
 #: roll from the springs needs: its bellows.
