@@ -51,6 +51,10 @@ for link in vcan0 vcan1; do
 done
 # For tests that talk to a local service over TCP/UDP.
 ip link set up lo || fail "cannot bring up lo"
+# The receive-buffer cap docs/deploy.md sets on a truck (Linux's default, 212 992 bytes,
+# holds 0.9 s of the daemon tests' drive): the daemon's SO_RCVBUF of 1 MiB then holds ~8 s,
+# so a guest stalled by a busy host delays frames rather than losing them.
+echo 1048576 >/proc/sys/net/core/rmem_max || fail "cannot set net.core.rmem_max"
 ip -brief link
 
 now >"$job/t_run_start"
