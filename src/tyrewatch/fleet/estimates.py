@@ -58,6 +58,7 @@ class ReplayResult:
     stats: LogStats
     decoded: dict[str, int] = field(default_factory=dict)
     rejected: dict[str, int] = field(default_factory=dict)
+    silence_ns: int = 0  # cut out of the replay (pipeline.replay_frames: silences over 60 s)
 
 
 def replay_to_parquet(log: Path, config: Config, out: Path,
@@ -87,7 +88,8 @@ def replay_to_parquet(log: Path, config: Config, out: Path,
         raise
     d = pipeline.decoder
     return ReplayResult(writer.rows, pipeline.period_ns, source.stats,
-                        dict(sorted(d.decoded.items())), {k: v for k, v in sorted(d.counters.items()) if v})
+                        dict(sorted(d.decoded.items())), {k: v for k, v in sorted(d.counters.items()) if v},
+                        sum(b - a for a, b in pipeline.silences))
 
 
 def _chain(first: can.Message, rest: Iterator[can.Message]) -> Iterator[can.Message]:

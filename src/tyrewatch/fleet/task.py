@@ -52,6 +52,8 @@ RESULT_FIELDS: tuple[Field, ...] = (
     Field("log_skipped_bytes", "int", "B", "bytes of log data skipped"),
     Field("log_truncated", "bool", "", "the file is cut short"),
     Field("log_problems", "str", "", "the first damaged places, '; '-separated"),
+    Field("silence_cut_s", "float", "s", "time without frames that replay did not step through "
+          "(silences over 60 s: the recorder's clock jumped, or it was paused)"),
 )
 
 
@@ -146,7 +148,7 @@ def _replay(path: Path, job: Job, store: Store, scratch: _Scratch, entry: str,
                                  sorted(result.rejected.items(), key=lambda kv: (-kv[1], kv[0]))) or None,
            "log_damaged": stats.damaged, "log_skipped_bytes": stats.skipped_bytes,
            "log_truncated": stats.truncated, "log_problems": "; ".join(problems) or None,
-           **trip}
+           "silence_cut_s": result.silence_ns / 1e9, **trip}
     store.commit(estimates, f"{entry}/{ESTIMATES}")
     store.write_json(f"{entry}/{DONE}", row)  # last: the entry is done from here on
     return row
