@@ -12,6 +12,7 @@ from __future__ import annotations
 import importlib.util
 import itertools
 import math
+import re
 import statistics
 import sys
 from pathlib import Path
@@ -243,7 +244,9 @@ def test_bursts_and_a_blackout_are_seen_at_once_and_left_in_a_third_of_a_second(
     # the 0.3 s converge time: 0.2 + 0.3 s of each second not valid → ≈ 50 % valid.
     assert r.detect_s <= 0.05 and 0.3 <= r.valid_share <= 0.6
     b = _case(campaign, "blackout 1 s")
-    assert b.detect_s <= 0.05 and "D 0.9" in b.timeline and "F" not in b.timeline
+    # Degraded for the second (less the 30 ms before it is seen), not a fault: a core
+    # group's fault needs it stale for a whole second.
+    assert b.detect_s <= 0.05 and re.search(r"D (0\.9\d|1\.0\d)", b.timeline) and "F" not in b.timeline
     assert b.valid_share >= (FAULT_S - 1.0 - 0.35) / FAULT_S - 0.02
     assert "1808/9 (VDC2.YawRate)" in b.new_dtcs  # DM1: every input's FMI 9
 
@@ -309,7 +312,7 @@ def test_a_tractor_bellow_offset_is_found(campaign):
 
 
 @pytest.mark.xfail(strict=True, reason="docs/reliability.md: 0.5 bar on a trailer bellow is within what "
-                   "its siblings differ by on a road (40 kPa over 2 s)")
+                   "its siblings differ by on a road (≤ 33 kPa after the 0.3 s low-pass)")
 def test_a_small_trailer_bellow_offset_is_found(campaign):
     _case(campaign, "trailer bellow bias +50")
 

@@ -280,7 +280,7 @@ def test_no_config_key_takes_a_path_yet():
     text_fields = {(cls.__name__, f.name) for cls in tables
                    for f in fields(cls) if "str" in str(f.type) or "Path" in str(f.type)}
     assert text_fields == {("BusConfig", "interface"), ("BusConfig", "channel"), ("AxleConfig", "name"),
-                           ("AxleConfig", "unit")}
+                           ("AxleConfig", "unit"), ("EstimatorConfig", "method")}  # method: one of four names
 
 
 @pytest.fixture

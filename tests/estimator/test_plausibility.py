@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 
 from tyrewatch.estimator.core import Estimator, EstimatorParams
-from tyrewatch.estimator.inputs import KMH, Signal
+from tyrewatch.estimator.inputs import KMH, InputState, Signal
 from tyrewatch.estimator.plausibility import LOAD_TOLERANCE, Plausibility
 from tyrewatch.estimator.validity import BIT
 
@@ -39,7 +39,8 @@ class Truck:
         self.loads = est._loads
         self.checks = Plausibility(est.p.axles, est.p.rigid.rw, est.p.rigid.rwt, est.p.rigid.steering_ratio,
                                    est._loads)
-        self.signals: dict[str, Signal] = {}
+        self.inputs = InputState()
+        self.signals: dict[str, Signal] = self.inputs.signals
         self.t = 100.0
         self.k = 0
         self.r = r  # yaw rate of both units, rad/s
@@ -102,7 +103,7 @@ class Truck:
                 self._put("omega_trailer", sum(trl) / 4 * KMH / self.p.rigid.rwt)
                 for i, p in enumerate(self.bellow):
                     self._put(f"bellow_{i}", f.get(f"bellow_{i}", p + 10 * self._dither(30 + i)))
-            self.checks.update(self.t, DT, self.signals)
+            self.checks.update(self.t, DT, self.inputs)
 
     def _theta(self) -> float:
         return 0.0  # both units yaw alike: the articulation angle holds

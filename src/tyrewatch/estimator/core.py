@@ -20,7 +20,7 @@ from tyrewatch.estimator import dynamics as dyn
 from tyrewatch.estimator import validity
 from tyrewatch.estimator.differentiator import GATE_TOL_X1, SIGMA_X1, SuperTwistingDifferentiator
 from tyrewatch.estimator.filters import FilteredDifference
-from tyrewatch.estimator.inputs import GROUPS, KMH, STALE_PERIODS, InputMap, InputState, Signal, _mean, _mean2
+from tyrewatch.estimator.inputs import GROUPS, KMH, InputMap, InputState, Signal, _mean, _mean2
 from tyrewatch.estimator.observer import (
     RandomWalkKalman,
     SquareSuperTwistingObserver,
@@ -212,9 +212,7 @@ class Estimator:
         self._loads = self._static_group_loads()
         # Cross-checks of the inputs (plausibility.py): sensors that send wrong numbers.
         self.checks = Plausibility(p.axles, rp.rw, rp.rwt, rp.steering_ratio, self._loads)
-        # Each unit's bellow signals (InputState names), for ``_trust``.
-        self._spring_inputs = tuple(tuple(f"bellow_{k}" for i, a in enumerate(p.axles) if a.unit == unit
-                                          for k in (2 * i, 2 * i + 1)) for unit in (0, 1))
+        self._doubt = 0  # last cycle's stale (once seen) or erratic groups, for ``_trust``
         # Tractor, trailer: yaw rate and wheels fit to learn biases from; bellows fit for the roll.
         self._ay_lagged = [math.nan, math.nan]  # the lateral accelerometers through ROLL_LAG
         trailer_x = np.array([a.position for a in p.axles if a.unit == 1])
@@ -478,7 +476,7 @@ class Estimator:
             dt = 1.0 / p.rate_hz
         self.t = t
         sig = self.inputs.signals
-        self.checks.update(t, dt, sig)  # first: it takes erratic wheels out of the axle speeds
+        self.checks.update(t, dt, self.inputs)  # first: it takes erratic wheels out of the axle speeds
         # Every other input this cycle uses, read once (NaN if never seen).
         (steer, ay_s, ax_s, ay_t, ax_t, brake_f, brake_r, brake_t, gear, engine, omega_t,
          *bellows) = [sig.get(name, _NO_SIGNAL).value for name in _STEP_INPUTS]
@@ -497,7 +495,7 @@ class Estimator:
         # the roll gradient's γ·a_y, lagged as the body
         # lags the lateral acceleration (without the lag, a lane change's fy_front is off
         # by 14 % of its peak for half a second).
-        learn1, learn2, springs1, springs2 = self._trust(t, sig)
+        learn1, learn2, springs1, springs2 = self._trust()
         lag = 1.0 - math.exp(-dt / ROLL_LAG)
         lp = self._ay_lagged
         for k, a in enumerate((ay_s, ay_t)):
@@ -546,7 +544,16 @@ class Estimator:
             values = {k: (v if ok[k] else None) for k, v in zip(_LAYOUT, out, strict=True)}
         return Estimate(t, values, state, self._rollover_level if ok["ltr_trailer"] else 0, stale,
                         {"ay1": ay1, "ayt": ayt, "g_phi1": g_phi1, "g_phi2": g_phi2,
-                         "roll_gradient_tractor": roll1.gradient, "roll_gradient_trailer": roll2.gradient})
+                         "roll_gradient_tractor": roll1.gradient, "roll_gradient_trailer": roll2.gradient,
+                         **self._check_diagnostics()})
+
+    def _check_diagnostics(self) -> dict[str, float]:
+        """The plausibility checks' figures for /diagnostics: the axle loads the bellows
+        carry over the configured ones, how many inputs are found erratic."""
+        chk = self.checks
+        out = dict(zip(_LOAD_RATIO_NAMES, chk.load_ratio, strict=False))
+        out["erratic_inputs"] = float(len(chk.erratic))
+        return out
 
     def _derivatives(self, sig: Mapping[str, Signal], t: float, dt: float) -> tuple[list[float], list[float]]:
         """(X1 now, Ẋ1): a signal feeds the differentiator only when a new sample of it
@@ -577,28 +584,15 @@ class Estimator:
             self._theta += (r2 - r1) * dt
         return self._theta
 
-    def _trust(self, t: float, sig: Mapping[str, Signal]) -> tuple[bool, bool, bool, bool]:
+    def _trust(self) -> tuple[bool, bool, bool, bool]:
         """(learn tractor, learn trailer, tractor springs, trailer springs): whether each
-        unit's yaw rate and wheels are fresh and not found erratic, so that biases may be
-        learned from them (a yaw rate held through a gap, or frozen, in a curve would
-        teach the roll estimator that the whole lateral acceleration is the
-        accelerometer's bias), and whether its bellows are (else the roll is γ·a_y). A
-        unit whose bellows have not all come yet keeps the springs' path (its moment is
-        NaN): nothing to fall back from."""
-        suspect = self.checks.suspect_bits
-        out = []
-        for inputs, bits in zip(_LEARN_INPUTS, _LEARN_BITS, strict=True):
-            # Never seen is not lost: the estimate is not valid yet, and learns as it did.
-            out.append(not suspect & bits and all(
-                t - x <= STALE_PERIODS * period or x == -math.inf
-                for x, period in ((sig.get(n, _NO_SIGNAL).time, period) for n, period in inputs)))
-        for names, period, bits in zip(self._spring_inputs, (GROUPS["ASC4"][1], GROUPS["TRLR_SUSP1"][1]),
-                                       _SPRING_BITS, strict=True):
-            times = [sig.get(n, _NO_SIGNAL).time for n in names]
-            seen = all(math.isfinite(x) for x in times)
-            limit = STALE_PERIODS * period
-            out.append(not seen or (not suspect & bits and all(t - x <= limit for x in times)))
-        return out[0], out[1], out[2], out[3]
+        unit's yaw rate and wheels were fresh and not found erratic last cycle, so that
+        biases may be learned from them (a yaw rate held through a gap, or frozen, in a
+        curve would teach the roll estimator that the whole lateral acceleration is the
+        accelerometer's bias), and whether its bellows were (else the roll is γ·a_y)."""
+        d = self._doubt
+        return (not d & _LEARN_BITS[0], not d & _LEARN_BITS[1], not d & _SPRING_BITS[0],
+                not d & _SPRING_BITS[1])
 
     def _roll_moments(self, bellows: list[float]) -> tuple[float, float]:
         """M_s of each unit's air springs from the ten bellow pressures (kPa): the sum of
@@ -632,12 +626,17 @@ class Estimator:
         chk = self.checks
         # A required signal sent as n/a goes stale like its group (plausibility.py); the
         # groups with frames dropped for going back in time count as stale this cycle.
-        stale = st.stale_groups(t, _ALL_REQUIRED) | chk.missing_bits(t, st.signals, st.group_period)
+        stale = st.stale_groups(t, _ALL_REQUIRED) | chk.missing
         stale |= chk.take_rejected()
         # Groups with an erratic signal: their outputs are blanked and the state degraded
         # (fault after 1 s for a core group) as if stale, but the stale field (TFE_STATUS)
         # keeps to what is stale; DM1 names them (``erratic``).
         blank = stale | chk.suspect_bits
+        # What the next cycle may not learn from; a group not seen yet is not lost (the
+        # estimate learns as it always did until every group has come).
+        seen = _ALL_GROUP_BITS if st.seen_all() else sum(1 << b for g, b in validity.BIT.items()
+                                                         if g in st.group_time)
+        self._doubt = (stale & seen) | chk.suspect_bits
         # Converged: the observer's residual, averaged over 0.2 s so that the inputs'
         # noise cancels, is small (a persistent residual means it has not caught up).
         small = False
@@ -747,11 +746,10 @@ _ALL_REQUIRED: Mapping[str, bool] = {}
 #: EstimatorParams fields a config's [estimator] table may set (config.EstimatorConfig).
 _TUNING_KEYS = ("method", "roll_gradient", "tyre_trail", "cornering_coefficient", "observer_k1",
                 "observer_k3", "smo_k_min", "smo_k_rel", "smo_tau")
-#: What each unit's bias learning (roll, accelerometers) needs: its yaw rate and wheels
-#: (signal, its group's nominal cycle), fresh and not found erratic; then what each unit's
-#: roll from the springs needs: its bellows.
-_LEARN_INPUTS = ((("yaw_rate", GROUPS["VDC2"][1]), ("omega_front", GROUPS["HRW"][1])),
-                 (("trailer_yaw_rate", GROUPS["TRLR_DYN"][1]), ("omega_trailer", GROUPS["TRLR_WS"][1])))
+#: What each unit's bias learning (roll, accelerometers) needs: its yaw rate and wheels;
+#: then what each unit's roll from the springs needs: its bellows.
+_ALL_GROUP_BITS = sum(1 << b for b in validity.BIT.values())
+_LOAD_RATIO_NAMES = ("load_ratio_front", "load_ratio_rear", "load_ratio_trailer")
 _LEARN_BITS = (1 << validity.BIT["VDC2"] | 1 << validity.BIT["HRW"],
                1 << validity.BIT["TRLR_DYN"] | 1 << validity.BIT["TRLR_WS"])
 _SPRING_BITS = (1 << validity.BIT["ASC4"], 1 << validity.BIT["TRLR_SUSP1"] | 1 << validity.BIT["TRLR_SUSP2"])

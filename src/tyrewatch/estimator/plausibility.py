@@ -68,7 +68,7 @@ import math
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from tyrewatch.estimator.inputs import GROUPS, KMH, STALE_PERIODS, Signal
+from tyrewatch.estimator.inputs import GROUPS, KMH, STALE_PERIODS, InputState, Signal
 from tyrewatch.estimator.validity import BIT
 
 STUCK_S = 0.5  # s of one repeated raw value (and ≥ STUCK_SAMPLES samples)
@@ -97,6 +97,12 @@ LOAD_WARMUP = 0.3  # s of bellow data before the loads are judged: no later than
 LOAD_TOLERANCE = 0.10  # share of the static load
 LOAD_HYSTERESIS = 0.8  # once out, back in only within this share of the tolerance
 HOLD_S = 1.0  # s a finding is held after its condition clears
+CHECK_EVERY = 0.035  # s: the wheel, yaw-rate and sibling checks every other 20 ms frame
+#: s: the loads' check runs on each tractor bellow frame (20 ms): sampled any slower, a
+#: rough road's 10-12 Hz axle hop aliases into the loads' mean (every 0.1 s, straight_rough's
+#: rear loads read 10 % off and blanked the estimate for 0.2 s after its warm-up).
+LOAD_EVERY = 0.015
+LOAD_DT_MAX = 0.1  # s: the longest step the loads' low-pass takes (after a gap)
 RESTART_QUIET = 0.2  # s without judging after frames went back in time (10 of the slowest 20 ms groups)
 FRESH_S = 0.06  # s: a sample older than this (three 20 ms cycles) is not compared
 G = 9.81
@@ -154,6 +160,14 @@ class Plausibility:
     ``axles``: the configured axles front to rear (``core.AxleParams``: name, unit,
     track, mass, bellow_area); ``static_loads``: the static tyre loads (N) of the front
     axle, the drive axle and the trailer's axles together, as the config implies them.
+
+    What ``core`` reads after ``update``: ``missing`` and ``take_rejected()`` (stale-field
+    bits), ``suspect_bits`` (groups whose outputs an erratic signal blanks),
+    ``articulation_ok`` and ``theta``, ``loads_ok`` and ``loads_judged``; ``erratic``
+    names the signals (group, DBC name) for DM1, ``load_ratio`` and ``rejected_frames``
+    are diagnostics. Cost: ≈ 55 µs a cycle on the shared 2-vCPU machine (dlc, against
+    ≈ 235 µs for the rest of the cycle), most of it the 20 ms groups' checks, which
+    therefore run on every other frame of theirs.
     """
 
     def __init__(self, axles: Sequence[Any], wheel_radius: float, trailer_wheel_radius: float,
@@ -178,6 +192,8 @@ class Plausibility:
         trailer = [i for i, a in enumerate(axles) if a.unit == 1 or a.unit == "trailer"]
         self._siblings = tuple(tuple(2 * i + side for i in trailer) for side in (0, 1))
         self._sibling_lp = {k: 0.0 for side in self._siblings for k in side}
+        self._sibling_sides = tuple((side, tuple(f"bellow_{k}" for k in side)) for side in self._siblings
+                                    if len(side) >= 2)
         # Loads: (bellows, area, axles' own weight, static load) of front, rear, trailer group.
         groups = ([i for i, a in enumerate(axles) if a.name == "front"],
                   [i for i, a in enumerate(axles) if a.name == "rear"], trailer)
@@ -205,12 +221,22 @@ class Plausibility:
         # count, samples in a row, its time]
         self._noise: list[list[float]] = [[0.0, _NAN, _NAN, -1, 0, -math.inf] for _ in range(2)]
         self._res_live = [False, False]
+        self._yaw_run = [-math.inf, -math.inf]
         self._slip_until = -math.inf
         self._quiet_until = -math.inf
         self.theta = _NAN  # θ while the hitch-angle sensor is found wrong (the yaw rates' integral)
         self._theta_free = False  # self.theta integrates the yaw rates alone
         self._theta_check = _NAN  # the check's complementary filter
         self._until: dict[tuple[str, str], float] = {}  # finding → held until
+        self._held_now: frozenset[tuple[str, str]] = frozenset()
+        self._dirty = False  # _until's keys changed since _held_now
+        self._bad_wheels_changed = False
+        self._wheels_judged = (-math.inf, -math.inf)  # the wheel frames' times last seen
+        self._bellows_judged = [-math.inf, -math.inf]  # trailer's, tractor's bellow frame last judged
+        self._runs = [-math.inf] * 3  # when the wheel, sibling and load checks last ran
+        self._speed_now = _NAN
+        self.missing = 0  # stale-field bits of groups with a required signal missing
+        self._cycles = 0
         self.erratic: frozenset[tuple[str, str]] = frozenset()
         self.suspect_bits = 0
         self.articulation_ok = True
@@ -275,9 +301,13 @@ class Plausibility:
                     break
         return bits
 
-    def update(self, t: float, dt: float, signals: Mapping[str, Signal]) -> None:
+    def update(self, t: float, dt: float, inputs: InputState) -> None:
         """Run the checks on this cycle's inputs (before the estimator reads them: a wheel
-        found erratic is taken out of its axle's speed here)."""
+        found erratic is taken out of its axle's speed here). The checks of the 20 ms
+        groups (wheels, bellows) run when one of their frames has come."""
+        signals = inputs.signals
+        self.missing = self.missing_bits(t, signals, inputs.group_period)
+        self._cycles += 1
         found: list[tuple[str, str]] = []
         if self._rejected_bits:
             self._restart(t)
@@ -285,57 +315,92 @@ class Plausibility:
             # Right after frames went back in time, each group resumes with its first frame
             # newer than its last: for a few cycles some groups' latest samples are from
             # before the jump and some from after, and comparing them finds nonsense.
-            self.erratic = self._held(t)
-            for f in self.erratic:
+            for f in self._held(t):
                 self._until[f] = max(self._until[f], t + HOLD_S)
             return
-        # Only fresh samples are compared: a group in a gap keeps its last values, and
-        # its staleness is the stale gate's business, not an erratic sensor.
-        for k, wt in enumerate(self._wheel_time):
-            if t - wt > FRESH_S:
-                self.wheels[4 * k:4 * k + 4] = _NAN4
-        speed = self._speed()
-        moving = speed > MOVING
-        r1 = _fresh(signals, "yaw_rate", t)
-        r2 = _fresh(signals, "trailer_yaw_rate", t)
-        ax = _fresh(signals, "ax_sensor", t)
-        if math.isfinite(ax) and abs(ax) > SLIP_AX:
+        get = signals.get
+        s = get("yaw_rate")
+        r1 = s.value if s is not None and t - s.time <= FRESH_S else _NAN
+        s = get("trailer_yaw_rate")
+        r2 = s.value if s is not None and t - s.time <= FRESH_S else _NAN
+        s = get("ax_sensor")
+        ax = s.value if s is not None and t - s.time <= FRESH_S else _NAN
+        if ax > SLIP_AX or ax < -SLIP_AX:
             self._slip_until = t + SLIP_HOLD
+        wheel_times = (self._wheel_time[0], self._wheel_time[1])
+        judged = self._wheels_judged
+        new_hrw, new_trl = wheel_times[0] != judged[0], wheel_times[1] != judged[1]
+        new_wheels = new_hrw or new_trl
+        if new_wheels:
+            # Only fresh samples are compared: a group in a gap keeps its last values,
+            # and its staleness is the stale gate's business, not an erratic sensor.
+            for k, wt in enumerate(wheel_times):
+                if t - wt > FRESH_S:
+                    self.wheels[4 * k:4 * k + 4] = _NAN4
+            self._speed_now = self._speed()
+            self._wheels_judged = wheel_times
+        speed = self._speed_now
         before = self._held(t)
         # A finding is cleared only by its check passing: while a check cannot judge
         # (standing, crawling, braking hard) its last verdict stands.
         if not speed > CHECK_SPEED:
             found.extend(before)
-        self._check_stuck(t, signals, moving, found)
+        if self._cycles & 1:  # a run of one value is as long seen every other cycle
+            self._check_stuck(t, signals, speed > MOVING, found)
         self._check_noise(signals, found)
-        self._check_wheels(dt, speed, r1, r2, found)
-        self._exclude_wheels(signals, found)
+        # The 20 ms groups' checks run on their own frames, at most every ``CHECK_EVERY``
+        # (``LOAD_EVERY`` for the loads' slow average): the low-passes they feed are
+        # 0.2-3 s long, and the checks are half of what plausibility costs a cycle.
+        runs = self._runs
+        if new_hrw and t - runs[0] >= CHECK_EVERY:
+            self._check_wheels(min(t - runs[0], 0.1), speed, r1, r2, found)
+            runs[0] = t
+        if new_wheels:
+            self._exclude_wheels(signals, found)
         if speed > CHECK_SPEED and t >= self._slip_until:
-            self._check_yaw(t, dt, signals, r1, r2, found)
+            if new_hrw and t - self._yaw_run[0] >= CHECK_EVERY:
+                self._check_yaw(0, t, signals, r1, found)
+            if new_trl and t - self._yaw_run[1] >= CHECK_EVERY:
+                self._check_yaw(1, t, signals, r2, found)
         else:
             self._res_live = [False, False]
             found.extend(f for f in (TRACTOR_YAW, TRAILER_YAW) if f in before)
         gyros_ok = TRACTOR_YAW not in before and TRAILER_YAW not in before and \
             TRACTOR_YAW not in found and TRAILER_YAW not in found
-        if not self._check_articulation(t, dt, signals.get("articulation", _NO_SIGNAL), r1, r2, gyros_ok,
+        if not self._check_articulation(t, dt, get("articulation", _NO_SIGNAL), r1, r2, gyros_ok,
                                         found) and ARTICULATION in before:
             found.append(ARTICULATION)
-        self._check_siblings(t, dt, signals, found)
-        self._check_loads(t, dt, signals, ax, frozenset(
-            _BELLOW_NAMES[f] for f in (*found, *before) if f in _BELLOW_NAMES))
+        b_trailer, b_tractor = get("bellow_4", _NO_SIGNAL).time, get("bellow_0", _NO_SIGNAL).time
+        judged = self._bellows_judged
+        if b_trailer != judged[0] and t - runs[1] >= CHECK_EVERY:
+            self._check_siblings(t, min(t - runs[1], 0.1), signals, found)
+            runs[1], judged[0] = t, b_trailer
+        if b_tractor != judged[1] and t - runs[2] >= LOAD_EVERY:
+            # The first: one bellow period (ASC4's), not the time since -inf.
+            dtb = min(t - runs[2], LOAD_DT_MAX) if runs[2] > -math.inf else GROUPS["ASC4"][1]
+            doubtful = frozenset(_BELLOW_NAMES[f] for f in (*found, *before) if f in _BELLOW_NAMES) \
+                if found or before else _NO_NAMES
+            self._check_loads(t, dtb, signals, ax, doubtful)
+            self.loads_ok = self._loads_consistent(dtb)
+            runs[2], judged[1] = t, b_tractor
         until = self._until
         for f in found:
+            if f not in until:
+                self._dirty = True
             until[f] = t + HOLD_S
         held = self._held(t)
-        self.erratic = held
-        self.articulation_ok = ARTICULATION not in held
-        bits = 0
-        for g, s in held:
-            if (g, s) == ARTICULATION or ((g, s) in _WHEEL_SET and self._wheel_covered(g, s)):
-                continue  # degraded gracefully, not blanked
-            bits |= 1 << MASK_BIT[g]
-        self.suspect_bits = bits
-        self.loads_ok = self._loads_consistent(dt)
+        if held is not self.erratic:
+            self.erratic = held
+            self.articulation_ok = ARTICULATION not in held
+            self._bad_wheels_changed = True
+        if self._bad_wheels_changed:
+            bits = 0
+            for g, sg in held:
+                if (g, sg) == ARTICULATION or ((g, sg) in _WHEEL_SET and self._wheel_covered(g, sg)):
+                    continue  # degraded gracefully, not blanked
+                bits |= 1 << MASK_BIT[g]
+            self.suspect_bits = bits
+            self._bad_wheels_changed = False
 
     def _restart(self, t: float) -> None:
         """After frames went back in time the signals' histories are not one motion: the
@@ -349,12 +414,18 @@ class Plausibility:
         self._theta_check = _NAN
 
     def _held(self, t: float) -> frozenset[tuple[str, str]]:
+        """The findings held now (the same object while they do not change)."""
         until = self._until
-        if not until:
-            return frozenset()
-        for k in [k for k, u in until.items() if u <= t]:
-            del until[k]
-        return frozenset(until)
+        if until:
+            expired = [k for k, u in until.items() if u <= t]
+            for k in expired:
+                del until[k]
+            if expired:
+                self._dirty = True
+        if self._dirty:
+            self._held_now = frozenset(until)
+            self._dirty = False
+        return self._held_now
 
     def _speed(self) -> float:
         """Median of the wheel speeds not left out, m/s (NaN without any)."""
@@ -435,14 +506,17 @@ class Plausibility:
 
     def _wheel_covered(self, group: str, signal: str) -> bool:
         """A wheel found erratic whose axle partner is fine: left out, nothing blanked."""
-        i = WHEELS.index((group, signal))
-        return (i ^ 1) not in self._bad_wheels
+        return (_WHEEL_INDEX[(group, signal)] ^ 1) not in self._bad_wheels
 
     def _exclude_wheels(self, signals: Mapping[str, Signal], found: list[tuple[str, str]]) -> None:
         """Axle speeds without the erratic wheels (the handlers averaged all of them)."""
-        bad = {WHEELS.index(f) for f in (*found, *self._until) if f in _WHEEL_SET}
-        self._bad_wheels = bad
-        self.excluded = frozenset(i for i in bad if (i ^ 1) not in bad)
+        bad = {_WHEEL_INDEX[f] for f in found if f in _WHEEL_INDEX}
+        if self._until:
+            bad.update(_WHEEL_INDEX[f] for f in self._until if f in _WHEEL_INDEX)
+        if bad != self._bad_wheels:
+            self._bad_wheels = bad
+            self.excluded = frozenset(i for i in bad if (i ^ 1) not in bad)
+            self._bad_wheels_changed = True
         if not self.excluded:
             return
         w = self.wheels
@@ -464,20 +538,26 @@ class Plausibility:
             if v:
                 s.value = sum(v) / len(v) * KMH / self.rwt
 
-    def _check_yaw(self, t: float, dt: float, signals: Mapping[str, Signal], r1: float, r2: float,
+    def _check_yaw(self, k: int, t: float, signals: Mapping[str, Signal], r: float,
                    found: list[tuple[str, str]]) -> None:
+        """Unit k's gyro (0 tractor, 1 trailer) against its wheels' yaw rate."""
         w, bad = self.wheels, self._bad_wheels
+        dt = min(t - self._yaw_run[k], 0.1)  # ≈ 40 ms (CHECK_EVERY on 20 ms frames)
+        self._yaw_run[k] = t
         a = dt / (YAW_TAU + dt)
-        steer = _fresh(signals, "steer_wheel_angle", t)
-        cos_d = math.cos(steer / self.steering_ratio) if math.isfinite(steer) else 1.0
-        refs: list[float] = []
-        if not bad & {0, 1}:
-            refs.append((w[1] - w[0]) * KMH / (self._track_front * cos_d))
-        self._judge(0, r1, refs, a, TRACTOR_YAW, found)
-        refs = [(w[j + 1] - w[j]) * KMH / track for j, track in ((4, self._tracks_trailer[0]),
-                                                                 (6, self._tracks_trailer[1]))
-                if not bad & {j, j + 1}]
-        self._judge(1, r2, refs, a, TRAILER_YAW, found)
+        if k == 0:
+            refs = []
+            if not bad & {0, 1}:
+                s = signals.get("steer_wheel_angle")
+                steer = s.value if s is not None and t - s.time <= FRESH_S else _NAN
+                cos_d = math.cos(steer / self.steering_ratio) if math.isfinite(steer) else 1.0
+                refs.append((w[1] - w[0]) * KMH / (self._track_front * cos_d))
+            self._judge(0, r, refs, a, TRACTOR_YAW, found)
+        else:
+            refs = [(w[j + 1] - w[j]) * KMH / track for j, track in ((4, self._tracks_trailer[0]),
+                                                                     (6, self._tracks_trailer[1]))
+                    if not bad & {j, j + 1}]
+            self._judge(1, r, refs, a, TRAILER_YAW, found)
 
     def _judge(self, k: int, r: float, refs: list[float], a: float, name: tuple[str, str],
                found: list[tuple[str, str]]) -> None:
@@ -532,22 +612,25 @@ class Plausibility:
     def _check_siblings(self, t: float, dt: float, signals: Mapping[str, Signal],
                         found: list[tuple[str, str]]) -> None:
         a = dt / (SIBLING_TAU + dt)
-        for side in self._siblings:
-            if len(side) < 2:
-                continue
-            p = [_fresh(signals, f"bellow_{k}", t) for k in side]
-            if not all(map(math.isfinite, p)):
-                continue
-            total = sum(p)
-            for k, x in zip(side, p, strict=True):
-                d = x - (total - x) / (len(p) - 1)
-                lp = self._sibling_lp[k] + a * (d - self._sibling_lp[k])
-                self._sibling_lp[k] = lp
-            worst = max(side, key=lambda k: abs(self._sibling_lp[k]))
-            if abs(self._sibling_lp[worst]) > SIBLING_LIMIT:
-                # With two axles a side the odd one cannot be told: both are named.
-                names = side if len(side) == 2 else (worst,)
-                found.extend(BELLOWS[k] for k in names)
+        get, lp = signals.get, self._sibling_lp
+        for side, names in self._sibling_sides:
+            p = []
+            for name in names:
+                s = get(name)
+                if s is None or t - s.time > FRESH_S:
+                    break
+                p.append(s.value)
+            else:
+                total, n1 = sum(p), len(p) - 1
+                worst, worst_k = 0.0, side[0]
+                for k, x in zip(side, p, strict=True):
+                    v = lp[k] + a * (x - (total - x) / n1 - lp[k])
+                    lp[k] = v
+                    if abs(v) > worst:
+                        worst, worst_k = abs(v), k
+                if worst > SIBLING_LIMIT:
+                    # With two axles a side the odd one cannot be told: both are named.
+                    found.extend(BELLOWS[k] for k in (side if n1 == 1 else (worst_k,)))
 
     def _check_loads(self, t: float, dt: float, signals: Mapping[str, Signal], ax: float,
                      doubtful: frozenset[str]) -> None:
@@ -585,8 +668,10 @@ class Plausibility:
 
 
 _WHEEL_SET = frozenset(WHEELS)
+_WHEEL_INDEX = {w: i for i, w in enumerate(WHEELS)}
 _BELLOW_NAMES = {ident: f"bellow_{k}" for k, ident in enumerate(BELLOWS)}
 _NAN4 = [_NAN] * 4
+_NO_NAMES: frozenset[str] = frozenset()
 
 
 def _fresh(signals: Mapping[str, Signal], name: str, t: float) -> float:
