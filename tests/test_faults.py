@@ -274,10 +274,12 @@ def test_a_wrong_gyro_or_steering_blanks_the_estimate(campaign, name, dtc, withi
 def test_a_wrong_wheel_speed_is_named_and_left_out(campaign, name, dtc):
     r = _case(campaign, name)
     assert any(d.startswith(dtc) for d in r.new_dtcs), r.new_dtcs
-    # Left out of its axle's speed, the estimate goes on from the other wheel: valid for
-    # most of the fault (the yaw-rate check may blame the gyro first, for ≤ 2.5 s).
-    assert r.valid_share >= 0.5
-    assert r.timeline.endswith("V")
+    # Only the wheel is named: the gyros are judged against wheels just checked, so a
+    # wheel's error is not blamed on the yaw rate (1808/2, 520448/2; it was, for ≤ 2.5 s,
+    # before the checks ran on frame arrival and the wheels first).
+    assert not any(d.startswith(("1808/", "520448/")) for d in r.new_dtcs), r.new_dtcs
+    # Left out of its axle's speed, the estimate goes on from the other wheel.
+    assert r.valid_share >= 0.95 and r.timeline == "V", (r.valid_share, r.timeline)
 
 
 def test_a_stuck_hitch_angle_sensor_is_replaced_by_the_yaw_rates(campaign):

@@ -352,15 +352,18 @@ class Plausibility:
         # (``LOAD_EVERY`` for the loads' slow average): the low-passes they feed are
         # 0.2-3 s long, and the checks are half of what plausibility costs a cycle.
         runs = self._runs
-        if new_hrw and t - runs[0] >= CHECK_EVERY:
+        checked = new_wheels and t - runs[0] >= CHECK_EVERY
+        if checked:
             self._check_wheels(min(t - runs[0], 0.1), speed, r1, r2, found)
             runs[0] = t
         if new_wheels:
             self._exclude_wheels(signals, found)
         if speed > CHECK_SPEED and t >= self._slip_until:
-            if new_hrw and t - self._yaw_run[0] >= CHECK_EVERY:
+            # The gyros are judged against wheels just checked: a wheel that went wrong in
+            # a frame no wheel check has seen yet would be blamed on the gyro (a trailer
+            # wheel's +3 km/h is 0.4 rad/s of yaw rate across the track).
+            if checked:
                 self._check_yaw(0, t, signals, r1, found)
-            if new_trl and t - self._yaw_run[1] >= CHECK_EVERY:
                 self._check_yaw(1, t, signals, r2, found)
         else:
             self._res_live = [False, False]
