@@ -47,6 +47,8 @@ class Truck:
         self.r2: float | None = None  # the trailer's, when it differs
         self.noise = noise
         self.faults: dict[str, float | None] = {}  # signal → value it is forced to (None: as now)
+        self.speed = SPEED  # km/h
+        self.wheels_lost = False  # the 20 ms groups' frames do not arrive
         tracks = {a.name: a.track for a in self.p.axles}
         self.tracks = tracks
         # Static bellow pressures that carry the configured loads exactly (kPa).
@@ -65,7 +67,7 @@ class Truck:
         return ((self.k * 7 + k * 13) % 5 - 2) * 1e-3 if self.noise else 0.0
 
     def _wheels(self, track_names: tuple[str, str], r: float) -> list[float]:
-        v = SPEED * KMH
+        v = self.speed * KMH
         out = []
         for name in track_names:
             half = self.tracks[name] / 2
@@ -82,12 +84,12 @@ class Truck:
             r2 = f.get("trailer_yaw_rate", rt + self._dither(2))
             for name, v in (("yaw_rate", r1), ("trailer_yaw_rate", r2),
                             ("steer_wheel_angle", self._dither(3)),
-                            ("ay_sensor", self.r * SPEED * KMH + self._dither(4)), ("ax_sensor", 0.0),
+                            ("ay_sensor", self.r * self.speed * KMH + self._dither(4)), ("ax_sensor", 0.0),
                             ("trailer_ay_sensor", self._dither(5)), ("trailer_ax_sensor", self._dither(6)),
                             ("articulation", f.get("articulation", self._theta() + self._dither(7)))):
                 if v is not None:
                     self._put(name, v)
-            if self.k % 2 == 0:  # the 20 ms groups
+            if self.k % 2 == 0 and not self.wheels_lost:  # the 20 ms groups
                 hrw = self._wheels(("front", "rear"), self.r)
                 trl = self._wheels(("trailer1", "trailer2"), rt)
                 for i, name in enumerate(("FL", "FR", "RL", "RR")):
@@ -248,12 +250,26 @@ def test_bellows_that_contradict_the_configured_masses(factor):
 def test_no_check_judges_a_truck_at_rest():
     truck = Truck()
     truck.cycle(100)
-    global SPEED
-    saved, SPEED = SPEED, 0.0
-    try:
-        truck.noise = False  # at rest every sensor may read one value
-        truck.cycle(300)
-        assert truck.erratic == frozenset()
-    finally:
-        SPEED = saved
+    truck.speed = 0.0
+    truck.noise = False  # at rest every sensor may read one value
+    truck.cycle(300)
+    assert truck.erratic == frozenset()
     assert math.isfinite(truck.checks.theta)
+
+
+def test_a_gap_in_the_wheel_frames_while_braking_is_no_noise():
+    """0.2 s without HRW and TRLR_WS while the truck brakes at 5 m/s²: the first frames
+    after the gap are 3.6 km/h slower than the last before it. That is no wheel noise
+    (the second difference spans the gap); it flagged all eight wheels once the checks
+    ran on frames only (brake_turn, bursts of loss, in the fault campaign)."""
+    truck = Truck(r=0.1)
+    truck.cycle(200)
+    truck.wheels_lost = True
+    for _ in range(20):
+        truck.speed -= 5.0 * DT / KMH
+        truck.cycle()
+    truck.wheels_lost = False
+    for _ in range(100):
+        truck.speed -= 5.0 * DT / KMH
+        truck.cycle()
+        assert not {f for f in truck.erratic if f[0] in ("HRW", "TRLR_WS")}, (truck.t, truck.erratic)

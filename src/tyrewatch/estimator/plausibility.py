@@ -98,6 +98,11 @@ LOAD_TOLERANCE = 0.10  # share of the static load
 LOAD_HYSTERESIS = 0.8  # once out, back in only within this share of the tolerance
 HOLD_S = 1.0  # s a finding is held after its condition clears
 CHECK_EVERY = 0.035  # s: the wheel, yaw-rate and sibling checks every other 20 ms frame
+#: s: the longest step those checks' low-passes take. Their usual one is 40 ms; after a
+#: gap in the frames (0.2 s bursts of loss) a longer step would let the first samples
+#: after it — groups resuming one by one, a yaw rate not yet fresh in a braked turn —
+#: weigh as much as a tenth of a second of agreement, and flag every wheel.
+CHECK_DT_MAX = 0.045
 #: s: the loads' check runs on each tractor bellow frame (20 ms): sampled any slower, a
 #: rough road's 10-12 Hz axle hop aliases into the loads' mean (every 0.1 s, straight_rough's
 #: rear loads read 10 % off and blanked the estimate for 0.2 s after its warm-up).
@@ -266,6 +271,12 @@ class Plausibility:
         """Four wheel speeds of one frame (k 0: HRW, 1: TRLR_WS), and their stuck runs: a
         wheel speed at 1/256 km/h resolution does not repeat while the truck moves."""
         w, runs, noise, prev = self.wheels, self._wheel_runs, self._wheel_noise, self._wheel_prev
+        if t - self._wheel_time[k] > FRESH_S:
+            # After a gap the last samples are no neighbours of this one: a difference
+            # across 0.2 s of braking is km/h, not noise (the cycles no longer blank the
+            # wheels of a group in a gap: they run the checks on frames only).
+            w[4 * k:4 * k + 4] = _NAN4
+            prev[4 * k:4 * k + 4] = _NAN4
         for j, x in enumerate(speeds):
             i = 4 * k + j
             run = runs[i]  # [since (s), samples]
@@ -354,7 +365,7 @@ class Plausibility:
         runs = self._runs
         checked = new_wheels and t - runs[0] >= CHECK_EVERY
         if checked:
-            self._check_wheels(min(t - runs[0], 0.1), speed, r1, r2, found)
+            self._check_wheels(min(t - runs[0], CHECK_DT_MAX), speed, r1, r2, found)
             runs[0] = t
         if new_wheels:
             self._exclude_wheels(signals, found)
@@ -545,7 +556,7 @@ class Plausibility:
                    found: list[tuple[str, str]]) -> None:
         """Unit k's gyro (0 tractor, 1 trailer) against its wheels' yaw rate."""
         w, bad = self.wheels, self._bad_wheels
-        dt = min(t - self._yaw_run[k], 0.1)  # ≈ 40 ms (CHECK_EVERY on 20 ms frames)
+        dt = min(t - self._yaw_run[k], CHECK_DT_MAX)  # ≈ 40 ms (CHECK_EVERY on 20 ms frames)
         self._yaw_run[k] = t
         a = dt / (YAW_TAU + dt)
         if k == 0:
