@@ -65,7 +65,7 @@ def reachable_for_others(paths: list[Path], hold: Path) -> list[str]:
     """Shell lines that, in a private mount namespace, let any user reach PATHS.
 
     The interpreter of the test venv may live under a directory only root may enter (here
-    pyenv's, under /root: mode 0700). On the truck the venv is under /opt; here the closed
+    pyenv's, in root's home: mode 0700). On the truck the venv is under /opt; here the closed
     directory is covered with an open tmpfs holding just the needed subtree, bind-mounted
     back (the guest's own mounts: nothing on the host changes)."""
     lines: list[str] = []
