@@ -14,6 +14,7 @@ The same checks on python-can's virtual bus, in one process: tests/daemon/test_r
 
 from __future__ import annotations
 
+import bisect
 import itertools
 import math
 import os
@@ -78,12 +79,11 @@ KILL_AFTER = 6.5  # s into the drive: mid-traffic, with most of the lane change 
 FLUSH_SECONDS = 1.0
 LOG_TIMEOUT = 120.0  # s the kill may wait for the log to catch up (wait_until_logged)
 WATCHDOG_SECONDS = 1.0  # the NOTIFY_SOCKET test's WatchdogSec: pings every half of it
-#: How long after its cycle's last frame on the bus a WATCHDOG=1 may come: the cycle's
-#: DM1, its MCAP records (once a second with a chunk's compression and write) and its
-#: status work between the two. Under a ms on a quiet host; 118 ms seen in a guest starved
-#: by the rest of the suite on a 2-CPU host. A quarter of a second still tells the loop's
-#: ping from one a timer sent: those come anywhere in the 0.5 s between pings.
-SEND_SLACK = 0.25
+#: How long after the log's last cycle's frames its WATCHDOG=1 may come (for the others,
+#: the next sending cycle's first frame bounds it): the cycle's DM1, its MCAP records
+#: (once a second with a chunk's compression and write) and its status work between the
+#: two. Under a ms on a quiet host; 118 and 251 ms seen in guests starved by a busy host.
+SEND_SLACK = 0.5
 REQUESTER = 0xF9  # J1939's off-board diagnostic-service tool #1
 LAT_PGN = database().group("TFE_LAT").pgn
 
@@ -365,7 +365,10 @@ def test_sd_notify_ready_after_the_claim_and_watchdog_every_half_interval(drive_
     # wall-clock gaps are that plus whatever the guest's stalls add.
     half_ns = round(WATCHDOG_SECONDS * 1e9 / 2)
     estimating = sorted({t for t, f in contents.sent if is_output(f)})  # every cycle after the claim's
-    on_bus = {t: max(f.timestamp or 0.0 for f in fs) for t, fs in by_cycle(r.frames, contents).items()}
+    cycles = by_cycle(r.frames, contents)
+    on_bus = {t: max(f.timestamp or 0.0 for f in fs) for t, fs in cycles.items()}
+    first_on_bus = {t: min(f.timestamp or 0.0 for f in fs) for t, fs in cycles.items()}
+    sending = sorted(on_bus)
     pings = [p for p in notify.times("WATCHDOG=1") if p > ready[0]]
     cycle = max(t for t in on_bus if on_bus[t] <= pings[0])
     checked = 0
@@ -373,7 +376,13 @@ def test_sd_notify_ready_after_the_claim_and_watchdog_every_half_interval(drive_
         if ping > on_bus[estimating[-1]]:
             break  # past the log's end
         if cycle in on_bus:  # unless candump missed that cycle's frames
-            assert on_bus[cycle] <= ping <= on_bus[cycle] + SEND_SLACK, (cycle, ping, on_bus[cycle])
+            # After that cycle's frames and before the next sending cycle's: the loop's
+            # order, on the kernel's stamps of both (candump's and the notify socket's), so
+            # a guest that stalls the daemon between the two cannot make it fail. Usually
+            # SEND_SLACK after the frames; 251 ms seen in a guest starved by a busy host.
+            later = sending[bisect.bisect_right(sending, cycle)] if cycle < sending[-1] else None
+            upper = first_on_bus[later] if later is not None else on_bus[cycle] + SEND_SLACK
+            assert on_bus[cycle] <= ping <= upper, (cycle, ping, on_bus[cycle], upper)
             checked += 1
         cycle = next((t for t in estimating if t >= cycle + half_ns), estimating[-1])
     assert checked >= 3
