@@ -430,16 +430,13 @@ def test_a_clock_that_jumped_forward_for_good_is_cut_not_stepped(drive: Path, wo
     MAX_SILENCE_NS of the silence (every input goes stale, the estimate to fault, as the
     daemon's did live), cuts the rest (it would be 8.6 million cycles of n/a), says so,
     and the estimate is valid again after the jump."""
+    from helpers.logs import write_clock_jump
     from tyrewatch.commands.replay import _utc
     from tyrewatch.replay import MAX_SILENCE_NS
 
-    lines = (drive / "drive.log").read_text().splitlines()
-    t0 = stamp(lines[0])
     day = 86_400.0
     jumped = work / "jumped.log"
-    jumped.write_text("".join(
-        (f"({stamp(s) + day:.6f}){s[s.index(')') + 1:]}" if stamp(s) >= t0 + 4.0 else s) + "\n"
-        for s in lines))
+    t0 = write_clock_jump(drive / "drive.log", jumped, 4.0, day)
     r = replay(jumped, drive / "vehicle.toml", work / "jumped.csv")
     assert r.code == 0, r.stderr
     times = np.array([int(row[0]) for row in rows(r.csv)])

@@ -7,13 +7,10 @@ from pathlib import Path
 
 import pyarrow.parquet as pq
 
+from helpers.logs import write_clock_jump
 from tyrewatch.config import load_config
 from tyrewatch.fleet.estimates import replay_to_parquet
 from tyrewatch.replay import MAX_SILENCE_NS
-
-
-def _stamp(line: str) -> float:
-    return float(line[1:line.index(")")])
 
 
 def test_a_recorder_clock_jump_is_cut_and_reported(simulated: Callable[..., Path], tmp_path: Path) -> None:
@@ -21,11 +18,9 @@ def test_a_recorder_clock_jump_is_cut_and_reported(simulated: Callable[..., Path
     MAX_SILENCE_NS of the silence, not a day of cycles; the result says how much was cut
     (the fleet table's silence_cut_s)."""
     drive = simulated("dlc", "--duration", "6")
-    lines = (drive / "drive.log").read_text().splitlines()
-    t0, day = _stamp(lines[0]), 86_400.0
+    day = 86_400.0
     log = tmp_path / "jumped.log"
-    log.write_text("".join((f"({_stamp(s) + day:.6f}){s[s.index(')') + 1:]}" if _stamp(s) >= t0 + 3.0 else s)
-                           + "\n" for s in lines))
+    write_clock_jump(drive / "drive.log", log, 3.0, day)
     out = tmp_path / "estimates.parquet"
     result = replay_to_parquet(log, load_config(drive / "vehicle.toml"), out)
     stepped = MAX_SILENCE_NS // result.period_ns
