@@ -68,24 +68,28 @@ def reachable_for_others(paths: list[Path], hold: Path) -> list[str]:
     pyenv's, in root's home: mode 0700). On the truck the venv is under /opt; here the closed
     directory is covered with an open tmpfs holding just the needed subtree, bind-mounted
     back (the guest's own mounts: nothing on the host changes)."""
-    lines: list[str] = []
-    done: set[Path] = set()
+    children: dict[Path, set[Path]] = {}  # closed directory → what under it is needed
     for path in paths:
         parts = path.parts
         for depth in range(1, len(parts)):
             closed = Path(*parts[:depth])
-            if closed in done or closed.stat().st_mode & stat.S_IXOTH:
-                continue
-            child = Path(*parts[:depth + 1])
-            assert child.stat().st_mode & stat.S_IXOTH, (child, "closed to others too")
-            keep = hold / str(len(done))
-            keep.mkdir(parents=True)
-            lines += [f"mount --bind {shlex.quote(str(child))} {shlex.quote(str(keep))}",
-                      f"mount -t tmpfs -o mode=0755 tyrewatch-e2e {shlex.quote(str(closed))}",
-                      f"mkdir {shlex.quote(str(child))}",
-                      f"mount --bind {shlex.quote(str(keep))} {shlex.quote(str(child))}"]
-            done.add(closed)
-            break
+            if not closed.stat().st_mode & stat.S_IXOTH:
+                child = Path(*parts[:depth + 1])
+                assert child.stat().st_mode & stat.S_IXOTH, (child, "closed to others too")
+                children.setdefault(closed, set()).add(child)
+                break
+    lines: list[str] = []
+    for n, (closed, needed) in enumerate(sorted(children.items())):
+        keep = [(child, hold / f"{n}-{k}") for k, child in enumerate(sorted(needed))]
+        for child, spot in keep:
+            spot.mkdir(parents=True)
+            lines.append(f"mount --bind {shlex.quote(str(child))} {shlex.quote(str(spot))}")
+        # Every needed child of the closed directory is bound back, not only the first:
+        # a checkout in a mktemp folder (0700) holds both the venv and src.
+        lines.append(f"mount -t tmpfs -o mode=0755 tyrewatch-e2e {shlex.quote(str(closed))}")
+        for child, spot in keep:
+            lines += [f"mkdir {shlex.quote(str(child))}",
+                      f"mount --bind {shlex.quote(str(spot))} {shlex.quote(str(child))}"]
     return lines
 
 
@@ -143,7 +147,10 @@ def run_service(drive: Path, vcan: str, sync_channel: str, tmp: Path, config: Pa
     before = config.read_bytes()
 
     python = Path(sys.executable)
-    mounts = reachable_for_others([python.resolve(), python.parent.parent, REPO], tmp / "hold")
+    # What the service reads: the interpreter, the venv, and the checkout's code and DBC (an
+    # editable install finds both there).
+    mounts = reachable_for_others([python.resolve(), python.parent.parent, REPO / "src", REPO / "dbc"],
+                                  tmp / "hold")
     service = shlex.join([str(python), "-m", "tyrewatch", "run", "--config", str(config),
                           "--mcap", str(logs)])
     dropped = shlex.join(["setpriv", f"--reuid={DYNAMIC_UID}", f"--regid={DYNAMIC_UID}", "--clear-groups",
