@@ -150,6 +150,10 @@ class World:
         self.next_stall = MONO0 + stall_every_ns if stall_every_ns else math.inf
         self.stalls = 0
         self.samples: list[dict[str, float]] = []
+        # The samples are the one thing here that must grow: ≈ 10 Python blocks each, 600 an
+        # hour, which is the whole creep the 6 h run showed. Counted so the report can leave
+        # them out of the daemon's figure.
+        self.own_blocks = 0
         self.daemon: Daemon | None = None
         self.notes: Counter[str] = Counter()
         self.server = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
@@ -208,10 +212,11 @@ class World:
         rk = getattr(d, "ratekeeper", None)
         p = d.pipeline if d is not None else None
         log = d.log if d is not None else None
+        blocks = sys.getallocatedblocks()
         self.samples.append({
             "sim_s": (self.mono - MONO0) / 1e9, "wall_s": time.perf_counter() - self.t_wall,
             "cpu_s": time.process_time() - self.t_cpu, "rss_kb": vm_rss_kb(), "peak_kb": peak_rss_kb(),
-            "blocks": sys.getallocatedblocks(), "fds": open_fds(), "threads": threads(),
+            "blocks": blocks, "blocks_net": blocks - self.own_blocks, "fds": open_fds(), "threads": threads(),
             "py_threads": threading.active_count(),
             "cycles": p.cycles if p is not None else 0,
             "missed": rk.missed if rk is not None else 0,
@@ -220,6 +225,7 @@ class World:
             "segments": len(log.paths) if log is not None else 0,
             "mcap_dropped": log.dropped if log is not None else 0,
         })
+        self.own_blocks += sys.getallocatedblocks() - blocks
         x = self.samples[-1]
         if len(self.samples) > 1 and x["sim_s"] // 3600 > self.samples[-2]["sim_s"] // 3600:
             # A line per simulated hour, so that a day-long run can be followed.
@@ -418,6 +424,10 @@ def report(r: dict[str, Any], args: argparse.Namespace) -> list[tuple[str, bool]
     hour_s = 3600.0 if args.hours >= 2 else args.hours * 3600 / 4  # short runs: quarters
     unit = "h" if hour_s == 3600 else f"×{hour_s:g} s"
     rows = hourly(s, hour_s)
+
+    def bn(x: dict[str, float]) -> int:
+        return int(x.get("blocks_net", x["blocks"]))
+
     print(f"\n## per simulated {'hour' if unit == 'h' else f'{hour_s:g} s'} (the last sample of each)")
     print(f"  {'sim':>6s} {'RSS MB':>7s} {'Δ':>6s} {'peak':>6s} {'blocks':>9s} {'Δ':>8s} {'fds':>4s} "
           f"{'thr':>4s} {'CPU s':>7s} {'wall s':>7s} {'µs/cyc':>7s} {'missed':>6s} {'segs':>4s}")
@@ -425,7 +435,7 @@ def report(r: dict[str, Any], args: argparse.Namespace) -> list[tuple[str, bool]
         cyc = b["cycles"] - a["cycles"]
         print(f"  {b['sim_s'] / 3600:5.2f}h {b['rss_kb'] / 1024:7.1f} "
               f"{(b['rss_kb'] - a['rss_kb']) / 1024:+6.2f} "
-              f"{b['peak_kb'] / 1024:6.1f} {b['blocks']:9,d} {b['blocks'] - a['blocks']:+8,d} {b['fds']:4d} "
+              f"{b['peak_kb'] / 1024:6.1f} {bn(b):9,d} {bn(b) - bn(a):+8,d} {b['fds']:4d} "
               f"{b['threads']:4d} {b['cpu_s'] - a['cpu_s']:7.1f} {b['wall_s'] - a['wall_s']:7.1f} "
               f"{1e6 * (b['cpu_s'] - a['cpu_s']) / max(cyc, 1):7.0f} {b['missed']:6d} {b['segments']:4d}")
     verdicts: list[tuple[str, bool]] = []
@@ -445,10 +455,11 @@ def report(r: dict[str, Any], args: argparse.Namespace) -> list[tuple[str, bool]
     ratio = f"{last_h / first_h:.2f}" if first_h > 0 else "n/a (first ≤ 0)"
     print(f"  RSS growth of the first {unit} (baseline, warm-up included) {first_h / 1024:+.2f} MB, "
           f"of the last {last_h / 1024:+.2f} MB: ratio last / first {ratio}")
-    blocks_growth = s[-1]["blocks"] - rows[1]["blocks"]
-    print(f"  Python allocated blocks: start {s[0]['blocks']:,}, after the first {unit} "
-          f"{rows[1]['blocks']:,}, end {s[-1]['blocks']:,} ({blocks_growth:+,d} after the first {unit}), "
-          f"max {max(x['blocks'] for x in s):,}")
+    net = [x.get("blocks_net", x["blocks"]) for x in s]
+    first_net = rows[1].get("blocks_net", rows[1]["blocks"])
+    print(f"  Python allocated blocks, without the sampler's own records ({s[-1]['blocks'] - net[-1]:,} "
+          f"blocks for {len(s)} samples): start {net[0]:,}, after the first {unit} {first_net:,}, "
+          f"end {net[-1]:,} ({net[-1] - first_net:+,d} after the first {unit}), max {max(net):,}")
     # While the loop runs (the first sample is before the bus, the MCAP file and the notify
     # socket are open, the last after they are closed) neither may change at all.
     fds = [x["fds"] for x in s[1:-1]]
