@@ -103,6 +103,12 @@ def test_replay_outputs_are_0640_whatever_the_umask(tmp_path, capsys):
                      "--csv", str(tmp_path / "e.csv"), "--quiet"])
     assert code == 0, capsys.readouterr().err
     assert mode(tmp_path / "e.mcap") == FILE_MODE and mode(tmp_path / "e.csv") == FILE_MODE
+    with umask(0):
+        code = main(["report", str(tmp_path / "e.mcap"), "--out", str(tmp_path / "r.png")])
+    assert code == 0, capsys.readouterr().err
+    figures = sorted(tmp_path.glob("r*.png"))
+    assert len(figures) >= 2 and {f.name: mode(f) for f in figures} == {f.name: FILE_MODE for f in figures}
+    assert figures[0].read_bytes().startswith(b"\x89PNG")
 
 
 def test_simulated_recordings_are_0640_whatever_the_umask(tmp_path, capsys):
@@ -114,6 +120,22 @@ def test_simulated_recordings_are_0640_whatever_the_umask(tmp_path, capsys):
     for name in ("drive.log", "drive.mcap", "truth.csv"):
         assert mode(tmp_path / "sim" / name) == FILE_MODE, name
     assert (tmp_path / "sim" / "drive.log").read_text().startswith("(")  # still candump -L text
+
+
+def test_batch_outputs_are_0640_whatever_the_umask(tmp_path, capsys):
+    """fleet.parquet/csv/png and each recording's estimates and summary: pyarrow and
+    matplotlib create files 0666 & ~umask, so the store narrows them before the rename."""
+    logs = tmp_path / "logs"
+    logs.mkdir()
+    frames_log(logs / "drive.log")
+    with umask(0):
+        code = main(["batch", str(logs), "--config", str(VEHICLE), "--out", str(tmp_path / "out"),
+                     "--workers", "1", "--quiet"])
+    assert code == 0, capsys.readouterr().err
+    files = [f for f in (tmp_path / "out").rglob("*") if f.is_file()]
+    names = {f.name for f in files}
+    assert {"fleet.parquet", "fleet.csv", "fleet.png", "estimates.parquet", "summary.json"} <= names, names
+    assert {f.name: mode(f) for f in files} == dict.fromkeys(names, FILE_MODE)
 
 
 def test_the_daemon_writes_its_log_0640_under_umask_0(tmp_path):

@@ -290,9 +290,31 @@ def test_fuzz_run_with_storms_recovers(config: Config, recording: list[can.Messa
                      phase_of=fuzzer.phase_of)
     assert report.ok, report.checks.problems
     assert report.states["valid"] > 50 and report.states["fault"] + report.states["degraded"] > 0
-    assert report.recovered_after is not None
+    # 0.3-2.4 s measured here; 7.7 s before the differentiator's and the observer's
+    # restarts and the plausibility checks' clipped noise averages (docs/reliability.md).
+    assert report.recovered_after is not None and report.recovered_after < 3.5
     d = report.pipeline.decoder
     assert {"conflicting_source", "short_dlc", "unknown_pgn", "remote", "error_frame"} <= set(d.counters)
+
+
+def test_after_each_storm_the_estimate_is_valid_again_within_4_s(config: Config,
+                                                                 recording: list[can.Message]) -> None:
+    """The fuzzer's own rhythm (seed 3, 12 s calm, 4 s storm, 300 000 frames ≈ 90 s):
+    every calm phase after a storm is valid again within 4 s (2.5-3.6 s measured).
+    A storm's garbage is decoded and used; it wound the differentiator's and the
+    super-twisting observer's integrals up far past anything a truck does, and they
+    unwind at only their gains per second: 4.8 s, 6.1 s and two calm phases never
+    valid again, before both restarted on such values (``RESET_X1``, the observer's
+    limits). The plausibility checks' noise averages held the wheels erratic for 7-8 s
+    before their samples were clipped (``NOISE_CLIP``)."""
+    fuzzer = ff.FrameFuzzer(recording, seed=3)
+    report = ff.fuzz(config, (next(fuzzer) for _ in range(300_000)), None, state_every=1000,
+                     phase_of=fuzzer.phase_of)
+    assert report.ok, report.checks.problems
+    times = report.calm_recovery
+    assert len(times) >= 4 and all(x is not None and x < 4.0 for x in times), times
+    d = report.pipeline.estimate.diagnostics
+    assert d["differentiator_restarts"] > 0 and d["observer_restarts"] > 0, d
 
 
 # ---------------------------------------------------------------------- handle's fast path

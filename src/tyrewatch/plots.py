@@ -30,7 +30,7 @@ from matplotlib.patches import Patch
 from matplotlib.ticker import MaxNLocator
 
 from tyrewatch.estimator.vertical import AXLE_NAMES, CAUTION, WARNING, RolloverMonitor
-from tyrewatch.mcaplog import STATE_NAMES
+from tyrewatch.mcaplog import STATE_NAMES, create_private
 
 DPI = 100
 MAIN_SIZE = (14.0, 10.0)  # inches: 1400 × 1000 px at DPI
@@ -279,5 +279,8 @@ def save(figs: list[tuple[str, Figure]], out: Path) -> list[Path]:
         # zlib level 1: a third less encoding time than the default (≈0.15 s a report) for
         # files ≈5 % larger.
         extra = {"pil_kwargs": {"compress_level": 1}} if path.suffix.lower() == ".png" else {}
-        fig.savefig(path, dpi=DPI, **extra)
+        # Through create_private: a report shows the truck's loads, 0640 as its logs are
+        # (savefig on a name creates 0666 & ~umask). A file object needs the format named.
+        with create_private(path) as f:
+            fig.savefig(f, format=path.suffix[1:].lower(), dpi=DPI, **extra)
     return paths

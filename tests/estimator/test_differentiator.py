@@ -14,6 +14,7 @@ from tyrewatch.estimator.differentiator import (
     DEFAULT_SCHEME,
     DEFAULT_SUBSTEPS,
     GATE_TOL_X1,
+    RESET_X1,
     SCHEMES,
     SIGMA_X1,
     SuperTwistingDifferentiator,
@@ -139,11 +140,56 @@ def test_a_long_gap_restarts_the_signal_and_closes_the_gate():
     assert np.isfinite(d.derivative[0])
 
 
+def _garbage_then_ramp(reset_error: float) -> tuple[SuperTwistingDifferentiator, list[float]]:
+    """A wheel speed (rad/s, 20 ms samples) on a ramp of 2 rad/s², 0.3 s of garbage
+    (0-140 rad/s, what a 250 km/h field holds), then the ramp again: the derivative
+    error of each sample after the garbage."""
+    d = SuperTwistingDifferentiator(1, SIGMA_X1[1], reset_error=reset_error)
+    rng = np.random.default_rng(1)
+    t, errors = 0.0, []
+    for k in range(300):
+        t += 0.02
+        garbage = 100 <= k < 115
+        y = rng.uniform(0.0, 140.0) if garbage else 20.0 + 2.0 * t
+        d.update(np.array([y]), 0.02)
+        if k >= 115:
+            errors.append(abs(d.derivative[0] - 2.0))
+    return d, errors
+
+
+def test_a_jump_no_vehicle_makes_restarts_the_signal():
+    """Stepped through, garbage drives z to hundreds of rad/s², which the super-twisting
+    unwinds at only α = 44 rad/s² per second; restarted on it (``RESET_X1``: a priori
+    errors over 2 rad/s on a wheel), the signal is right again after its 60 ms line fit."""
+    d, errors = _garbage_then_ramp(RESET_X1[1])
+    assert d.restarts >= 10
+    first_good = next(k for k, e in enumerate(errors) if e < 0.5)
+    assert first_good <= 5 and max(errors[5:]) < 0.5  # within 0.1 s, and stays
+    assert d.converged(GATE_TOL_X1[1:2])[0]
+    d, errors = _garbage_then_ramp(np.inf)  # without: seconds
+    assert d.restarts == 0
+    assert max(errors[50:]) > 2.0  # still wrong a second after the garbage
+
+
+def test_the_reset_threshold_is_far_above_a_braked_wheel():
+    """A 5 rad/s² brake application stepped in within 20 ms (the σ the wheel gains are
+    made for) is no restart."""
+    d = SuperTwistingDifferentiator(1, SIGMA_X1[1], reset_error=RESET_X1[1])
+    t, v = 0.0, 30.0
+    for k in range(200):
+        t += 0.02
+        v -= (5.0 if k >= 100 else 0.0) * 0.02
+        d.update(np.array([v]), 0.02)
+    assert d.restarts == 0
+
+
 def test_bad_arguments():
     with pytest.raises(ValueError):
         SuperTwistingDifferentiator(2, 1.0, "rk4")
     with pytest.raises(ValueError):
         SuperTwistingDifferentiator(2, -1.0)
+    with pytest.raises(ValueError):
+        SuperTwistingDifferentiator(2, 1.0, reset_error=0.0)
     d = SuperTwistingDifferentiator(2, 1.0)
     with pytest.raises(ValueError):
         d.update(np.zeros(2), 0.0)

@@ -273,3 +273,53 @@ def test_a_gap_in_the_wheel_frames_while_braking_is_no_noise():
         truck.speed -= 5.0 * DT / KMH
         truck.cycle()
         assert not {f for f in truck.erratic if f[0] in ("HRW", "TRLR_WS")}, (truck.t, truck.erratic)
+
+
+def test_a_storm_of_garbage_wheel_speeds_is_forgotten_within_3_s():
+    """A second of garbage on all eight wheel speeds (the fuzzer's storm: anything the
+    field holds, 0-250 km/h) flags them, and 3 s of clean frames clear them again:
+    1.4 s for the noise averages to forget (``NOISE_CLIP``) and the 1 s hold. Without
+    the clip one 100 km/h jump held the average over its limit for 6-8 s."""
+    truck = Truck(r=0.05)
+    truck.cycle(200)
+    wheels = ("FL", "FR", "RL", "RR", "T1L", "T1R", "T2L", "T2R")
+    for k in range(100):
+        for j, name in enumerate(wheels):
+            truck.faults[name] = (k * 37 + j * 101) % 250 + 0.5
+        truck.cycle()
+    assert {f for f in truck.erratic if f[0] in ("HRW", "TRLR_WS")}
+    for name in wheels:
+        truck.faults.pop(name)
+    truck.cycle(300)
+    assert truck.erratic == frozenset()
+
+
+def test_a_storm_on_the_gyros_is_forgotten_within_3_s():
+    truck = Truck(r=0.05)
+    truck.cycle(200)
+    for k in range(100):
+        truck.faults["yaw_rate"] = ((k * 37) % 200 - 100) * 0.03
+        truck.faults["trailer_yaw_rate"] = ((k * 53) % 200 - 100) * 0.03
+        truck.cycle()
+    assert {("VDC2", "YawRate"), ("TRLR_DYN", "TrailerYawRate")} <= truck.erratic
+    truck.faults.clear()
+    truck.cycle(300)
+    assert truck.erratic == frozenset()
+
+
+@pytest.mark.parametrize("wheel", ["T1L", "T2R"])
+def test_a_trailer_wheel_drifting_off_is_not_blamed_on_the_trailer_gyro(wheel):
+    """A trailer wheel drifting to +3 km/h in 1 s: its axle's yaw rate leaves the gyro's
+    (3 km/h is ≈ 0.4 rad/s across the track) long before the wheels' median check finds
+    the wheel. The other axle still agrees with the gyro, so it is the wheel: only the
+    wheel is named. (A step is also seen as noise at once, so a ramp: no step to see.)"""
+    truck = Truck(r=0.1)
+    truck.cycle(200)
+    i = 4 if wheel == "T1L" else 7
+    base = truck.checks.wheels[i]
+    for k in range(300):
+        truck.faults[wheel] = base + 3.0 * min(k / 100, 1.0) + truck._dither(40)
+        truck.cycle()
+        assert ("TRLR_DYN", "TrailerYawRate") not in truck.erratic, (k, truck.erratic)
+    index = {"T1L": "Axle1LeftWheelSpeed", "T2R": "Axle2RightWheelSpeed"}[wheel]
+    assert truck.erratic == {("TRLR_WS", index)}

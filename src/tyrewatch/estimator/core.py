@@ -18,7 +18,7 @@ import numpy as np
 
 from tyrewatch.estimator import dynamics as dyn
 from tyrewatch.estimator import validity
-from tyrewatch.estimator.differentiator import GATE_TOL_X1, SIGMA_X1, SuperTwistingDifferentiator
+from tyrewatch.estimator.differentiator import GATE_TOL_X1, RESET_X1, SIGMA_X1, SuperTwistingDifferentiator
 from tyrewatch.estimator.filters import FilteredDifference
 from tyrewatch.estimator.inputs import GROUPS, KMH, InputMap, InputState, Signal, _mean, _mean2
 from tyrewatch.estimator.observer import (
@@ -175,7 +175,7 @@ class Estimator:
             # Step 1 is the robust exact differentiator; the explicit-inversion peer keeps
             # the filtered finite difference it is defined with (MODEL.md §5).
             differentiator = ((lambda n: FilteredDifference(n, tau=DIFF_TAU)) if p.method == "least_squares"
-                              else (lambda n: SuperTwistingDifferentiator(n, SIGMA_X1)))
+                              else (lambda n: SuperTwistingDifferentiator(n, SIGMA_X1, reset_error=RESET_X1)))
         self.diff = differentiator(5)
         self._last_used = [-math.inf] * 5
         self.scale = row_scale(rp)
@@ -224,6 +224,13 @@ class Estimator:
         self._weight = (rp.m1 + rp.m2) * dyn.G
         self._residual_limit = 0.05 * rp.m1 * dyn.G
         self._x_row_limit = 0.1 * rp.m1 * dyn.G
+        # An observer state no truck reaches: a residual row beyond the train's weight, or
+        # a super-twisting integral beyond five weights a second. Fault-free the bundled
+        # drives stay 12× and 16× below (21 kN cold, 116 kN/s). Garbage inputs (a fuzzer's
+        # storm) wind the integral up to 10⁷ and more, which it unwinds at only k3 per
+        # second: the estimate stayed *converging* for 10 s of clean frames after one.
+        self._observer_limits = (self._weight, 5.0 * self._weight)
+        self.observer_restarts = 0
 
     # ------------------------------------------------------------------ inputs
     def handle(self, t: float, group: str, values: Mapping[str, float]) -> None:
@@ -553,6 +560,10 @@ class Estimator:
         chk = self.checks
         out = dict(zip(_LOAD_RATIO_NAMES, chk.load_ratio, strict=False))
         out["erratic_inputs"] = float(len(chk.erratic))
+        # Restarts of the differentiator's signals and of the observer on inputs no truck
+        # makes (counts since start): non-zero only after garbage.
+        out["differentiator_restarts"] = float(getattr(self.diff, "restarts", 0))
+        out["observer_restarts"] = float(self.observer_restarts)
         return out
 
     def _derivatives(self, sig: Mapping[str, Signal], t: float, dt: float) -> tuple[list[float], list[float]]:
@@ -609,7 +620,15 @@ class Estimator:
         """Step 2: the eight forces from the nine equations (b: their right-hand sides)."""
         method = self.p.method
         if method in ("super_twisting", "smo"):
-            return self.observer.update(self.square, [b[k] for k in dyn.SQUARE_ROWS], dt)
+            obs = self.observer
+            forces = obs.update(self.square, [b[k] for k in dyn.SQUARE_ROWS], dt)
+            if self._observer_wound_up(obs):
+                # Started again as at power-up (from zero: the cold start the validity
+                # gates are made for), and not converged until it has caught up.
+                obs.reset()
+                self.observer_restarts += 1
+                self._converged = False
+            return forces
         A = dyn.system_matrix(delta, theta, self.p.rigid, self.p.tyre_trail)
         bv = np.array(b)
         if method == "least_squares":
@@ -617,6 +636,15 @@ class Estimator:
         else:
             forces = self.observer.update(A / self.scale[:, None], bv / self.scale, dt)
         return forces.tolist()
+
+    def _observer_wound_up(self, obs: SquareSuperTwistingObserver | SquareVariableGainSMO) -> bool:
+        # (No NaN reaches here: ``ready`` gates the observer on finite right-hand sides.)
+        s_max, z_max = self._observer_limits
+        s = obs.residual
+        if max(s) > s_max or min(s) < -s_max:
+            return True
+        z = getattr(obs, "z", None)
+        return z is not None and (max(z) > z_max or min(z) < -z_max)
 
     def _validity(self, t: float, dt: float, ready: bool, forces: list[float] | None, b: list[float],
                   out: list[float] | None) -> tuple[State, int, Mapping[str, bool]]:

@@ -92,6 +92,14 @@ NOISE_SD_X1 = np.array([0.002, 0.0118, 0.0118, 0.002, 0.0083])
 #: once converged, as the benchmark measures it (docs/differentiator.md, section 5).
 GATE_TOL_X1 = np.array([0.008, 0.08, 0.08, 0.008, 0.055])
 
+#: A priori error (rad/s) past which a sample restarts its signal, for X1: 25× the gate
+#: tolerance. Fault-free, the five bundled drives' largest is 0.0096 on the yaw rates and
+#: 0.23 on the wheels (brake_turn), 20× and 8.7× below. Such a jump is garbage or a step
+#: after lost frames; stepped through, it drives z to hundreds of rad/s², which the
+#: super-twisting unwinds at only α per second: after a fuzzer's storm the wheel signals
+#: took over 12 s to converge again, with the estimate held *converging*.
+RESET_X1 = 25.0 * GATE_TOL_X1
+
 #: Levant 2003 gain factors: α = 1.1σ, λ = 1.5√σ.
 K_ALPHA = 1.1
 K_LAMBDA = 1.5
@@ -253,11 +261,12 @@ class _Signal:
     """One signal's state (see ``SuperTwistingDifferentiator``)."""
 
     __slots__ = ("acc", "age", "alpha", "count", "dz", "gate_rms", "init", "innov", "lam", "last_y",
-                 "pos", "since", "xh", "z")
+                 "pos", "reset", "since", "xh", "z")
 
-    def __init__(self, alpha: float, lam: float, gate_samples: int):
+    def __init__(self, alpha: float, lam: float, gate_samples: int, reset: float = math.inf):
         self.alpha = alpha
         self.lam = lam
+        self.reset = reset  # a priori error that restarts the signal
         self.xh = 0.0  # x̂ at the signal's last sample (euler: its prediction)
         self.z = 0.0  # z, the derivative state
         self.dz = 0.0  # the derivative output
@@ -318,12 +327,17 @@ class SuperTwistingDifferentiator:
         cold start, and counts as not converged until its gate window has refilled.
     gate_samples:
         Samples in the window :meth:`converged` looks at.
+    reset_error:
+        Per signal (or one for all), the a priori error |y − x̂⁻| past which a sample
+        restarts its signal instead of being stepped to (``RESET_X1`` for X1; default
+        never). :attr:`restarts` counts them.
     """
 
     def __init__(self, n: int, sigma: np.ndarray | float, scheme: str = DEFAULT_SCHEME,
                  substeps: int = DEFAULT_SUBSTEPS, *, k_alpha: float = K_ALPHA,
                  k_lambda: float = K_LAMBDA, init_time: float = DEFAULT_INIT_TIME,
-                 max_gap: float = 0.2, gate_samples: int = 4):
+                 max_gap: float = 0.2, gate_samples: int = 4,
+                 reset_error: np.ndarray | float = math.inf):
         if n < 1:
             raise ValueError("n must be >= 1")
         if scheme not in SCHEMES:
@@ -340,6 +354,10 @@ class SuperTwistingDifferentiator:
         self.init_time = float(init_time)
         self.max_gap = float(max_gap)
         self.gate_samples = int(gate_samples)
+        self.reset_error = np.broadcast_to(np.asarray(reset_error, dtype=float), (n,)).copy()
+        if not np.all(self.reset_error > 0):
+            raise ValueError("reset_error must be > 0")
+        self.restarts = 0  # samples whose a priori error restarted their signal
         self._fit_until = self.init_time + 1e-9
         # The interpolation points j/m of the sub-steps before the last (which is y itself).
         self._fractions = [j / self.substeps for j in range(1, self.substeps)]
@@ -352,8 +370,8 @@ class SuperTwistingDifferentiator:
         those signals' first samples (x̂ = x0, z = 0, and x0 opens the least-squares
         start); signals left NaN start from their first sample."""
         g = self.gate_samples
-        self._signals = [_Signal(a, lam, g) for a, lam in zip(self.alpha.tolist(), self.lam.tolist(),
-                                                              strict=True)]
+        self._signals = [_Signal(a, lam, g, r) for a, lam, r in zip(self.alpha.tolist(), self.lam.tolist(),
+                                                                    self.reset_error.tolist(), strict=True)]
         if x0 is not None:
             x0 = np.broadcast_to(np.asarray(x0, dtype=float), (self.n,))
             for sg, y in zip(self._signals, x0.tolist(), strict=True):
@@ -371,6 +389,13 @@ class SuperTwistingDifferentiator:
         sg.acc = [1.0, 0.0, 0.0, y, 0.0]
         sg.innov = [math.inf] * self.gate_samples
         sg.gate_rms = math.inf
+
+    def _jump(self, sg: _Signal, y: float) -> None:
+        """A sample ``reset_error`` away from its prediction: restarted there, with no
+        derivative (the one before is of the values it jumped from, most likely garbage)."""
+        self.restarts += 1
+        self._start(sg, y)
+        sg.z = sg.dz = 0.0
 
     # ------------------------------------------------------------------ update
     def update(self, x: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
@@ -410,6 +435,10 @@ class SuperTwistingDifferentiator:
         t, tau = sg.since, sg.age
         euler = self.scheme == "euler"
         innov = y - sg.xh - (0.0 if euler else tau * sg.z)
+        if innov > sg.reset or innov < -sg.reset:
+            # The line would join garbage to the truth: a slope of hundreds of rad/s².
+            self._jump(sg, y)
+            return
         acc = sg.acc
         acc[0] += 1.0
         acc[1] += t
@@ -429,13 +458,15 @@ class SuperTwistingDifferentiator:
         tau = sg.age
         xh, z, a, lam = sg.xh, sg.z, sg.alpha, sg.lam
         h = tau / self.substeps
+        innov = y - xh if self.scheme == "euler" else y - xh - tau * z
+        if innov > sg.reset or innov < -sg.reset:
+            self._jump(sg, y)
+            return
         if self.scheme == "euler":
-            innov = y - xh
             for _ in range(self.substeps):
                 xh, z = euler_step_scalar(xh, z, y, h, a, lam)
             dz = z
         else:
-            innov = y - xh - tau * z
             # The samples joined by a straight line, ``substeps`` implicit steps along it.
             xh, z, s = implicit_substeps_scalar(xh, z, sg.last_y, y, self._fractions, h, a, lam)
             dz = z + 0.5 * h * a * s if self._corrected else z  # corrected_derivative

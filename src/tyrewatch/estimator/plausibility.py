@@ -78,6 +78,9 @@ CHECK_SPEED = 15.0 / 3.6  # m/s: the yaw-rate check needs wheel speeds well abov
 YAW_TAU = 0.2  # s, low-pass of the yaw-rate residuals (fault-free ≤ 0.005 rad/s after it)
 YAW_LIMIT = 0.015  # rad/s, + YAW_SHARE of |r|: 2× the worst fault-free residual (0.007)
 YAW_SHARE = 0.05
+#: Two trailer axles' yaw rates further apart than this many yaw limits (raw samples: one
+#: axle's noise is ≈ 0.006 rad/s at the simulated 0.03 km/h) put the blame on a wheel.
+AXLES_DISAGREE = 2.0
 NOISE_LIMIT = 0.015  # rad/s, RMS of a gyro's 2nd difference: 3× the simulated √6 × 0.002
 NOISE_A = 1.0 / 50  # per sample: a 0.5 s average of a 10 ms gyro
 NOISE_GAP = 0.025  # s: samples further apart than this (two lost) are not consecutive
@@ -86,6 +89,11 @@ SLIP_HOLD = 0.5  # s it stays suspended after (the slip differences settle)
 WHEEL_NOISE_LIMIT = 0.25  # km/h, RMS of a wheel speed's 2nd difference: 3.4× the simulated √6 × 0.03
 WHEEL_NOISE_A = 1.0 / 25  # per sample: a 0.5 s average of a 20 ms wheel speed
 WHEEL_TAU = 0.2  # s
+#: The most one sample's squared second difference adds to a noise average, as a multiple
+#: of the limit²: enough that a sensor at 10× its noise is found within 5 samples, little
+#: enough that a storm of garbage (a 100 km/h jump is 10⁵ limit²) is forgotten in ≈ 1.4 s
+#: of clean samples (ln 16 / the average's weight) rather than 6-8 s.
+NOISE_CLIP = 16.0
 WHEEL_LIMIT = 1.5  # km/h, + WHEEL_SHARE of the speed
 WHEEL_SHARE = 0.02
 THETA_TAU = 2.0  # s: the complementary filter's pull towards the hitch-angle sensor
@@ -111,6 +119,8 @@ LOAD_DT_MAX = 0.1  # s: the longest step the loads' low-pass takes (after a gap)
 RESTART_QUIET = 0.2  # s without judging after frames went back in time (10 of the slowest 20 ms groups)
 FRESH_S = 0.06  # s: a sample older than this (three 20 ms cycles) is not compared
 G = 9.81
+_NOISE_CLIP = NOISE_CLIP * NOISE_LIMIT * NOISE_LIMIT
+_WHEEL_NOISE_CLIP = NOISE_CLIP * WHEEL_NOISE_LIMIT * WHEEL_NOISE_LIMIT
 
 #: The signals each group must carry for the estimate (InputState names); the bellows are
 #: added per configured axle. The articulation angle is optional (INTERFACE.md §1).
@@ -288,7 +298,7 @@ class Plausibility:
             # there is ≤ 0.01 km/h even braking at 5 m/s².
             d2 = x - 2.0 * w[i] + prev[i]
             if math.isfinite(d2):
-                noise[i] += WHEEL_NOISE_A * (d2 * d2 - noise[i])
+                noise[i] += WHEEL_NOISE_A * (min(d2 * d2, _WHEEL_NOISE_CLIP) - noise[i])
             prev[i] = w[i]
             w[i] = x
         self._wheel_time[k] = t
@@ -478,7 +488,7 @@ class Plausibility:
             consecutive = s.count == tr[3] + 1 and s.time - tr[5] <= NOISE_GAP
             if consecutive and tr[4] >= 2:
                 d2 = s.value - 2.0 * tr[1] + tr[2]
-                tr[0] += NOISE_A * (d2 * d2 - tr[0])
+                tr[0] += NOISE_A * (min(d2 * d2, _NOISE_CLIP) - tr[0])
                 if tr[0] > NOISE_LIMIT * NOISE_LIMIT:
                     found.append(ident)
                 tr[4] += 1
@@ -571,6 +581,14 @@ class Plausibility:
             refs = [(w[j + 1] - w[j]) * KMH / track for j, track in ((4, self._tracks_trailer[0]),
                                                                      (6, self._tracks_trailer[1]))
                     if not bad & {j, j + 1}]
+            if len(refs) == 2 and abs(refs[0] - refs[1]) > AXLES_DISAGREE * (YAW_LIMIT + YAW_SHARE * abs(r)):
+                # One rigid unit has one yaw rate: two of its axles that disagree say a
+                # wheel is wrong, whatever the gyro reads. Its check is left to the wheel
+                # check (slower: a median over 0.2 s) and the gyro is not judged meanwhile;
+                # a finding it had stands.
+                if TRAILER_YAW in self._until:
+                    found.append(TRAILER_YAW)
+                return
             self._judge(1, r, refs, a, TRAILER_YAW, found)
 
     def _judge(self, k: int, r: float, refs: list[float], a: float, name: tuple[str, str],

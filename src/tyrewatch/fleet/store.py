@@ -13,7 +13,8 @@ entry, and a new config or version gives new entries beside the old ones.
 An entry counts as done only once its summary.json (or failed.json) exists, and that is
 written last: a task killed halfway leaves no file that says done, and the next run does
 it again. Each file lands whole: on a local folder through a side file renamed into
-place, elsewhere through the filesystem's single put (an S3 object appears whole).
+place (mode 0640 or stricter), elsewhere through the filesystem's single put (an S3
+object appears whole; its access is the bucket's).
 """
 
 from __future__ import annotations
@@ -28,6 +29,8 @@ import uuid
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
+
+from tyrewatch.mcaplog import FILE_MODE
 
 DONE = "summary.json"
 FAILED = "failed.json"
@@ -90,6 +93,11 @@ class Store:
         """Move ``local_file`` (made in :meth:`scratch`) to ``rel``, whole."""
         target = self.path(rel)
         if self.local:
+            # Estimates and summaries are recordings like the daemon's logs: FILE_MODE or
+            # stricter whatever the umask (pyarrow and matplotlib create with 0666 & ~umask).
+            mode = os.stat(local_file).st_mode & 0o777
+            if mode & ~FILE_MODE:
+                os.chmod(local_file, mode & FILE_MODE)
             os.makedirs(os.path.dirname(target), exist_ok=True)
             os.replace(local_file, target)
         else:
