@@ -256,6 +256,14 @@ class Pipeline:
         return out
 
 
+def replay_pipeline(config: Config, log: Log | None = None) -> Pipeline:
+    """The pipeline of an offline replay (``tyrewatch replay``, ``tyrewatch batch``): it
+    sends nothing, but logs what the node would have sent; with no log to keep them the
+    TFE_* frames are not encoded at all (5-10 % of a replay). The estimates are the same
+    either way."""
+    return Pipeline(config, log=log, transmit=config.bus.transmit and log is not None)
+
+
 def replay_frames(messages: Iterable[can.Message], pipeline: Pipeline) -> Iterator[tuple[int, Estimate]]:
     """Run ``pipeline`` over recorded ``messages`` timed by their timestamps: yields
     (cycle time in ns, its Estimate) for every cycle over the recording's span.

@@ -161,7 +161,7 @@ def _estimate(args: argparse.Namespace, config: Config, source: LogSource,
               frames: Iterator[can.Message]) -> int:
     from tyrewatch import __version__
     from tyrewatch.mcaplog import EstimateLog
-    from tyrewatch.pipeline import Pipeline, replay_frames
+    from tyrewatch.pipeline import replay_frames, replay_pipeline
     from tyrewatch.summary import Summary
 
     csv = _CsvWriter(args.csv) if args.csv is not None else None
@@ -180,9 +180,7 @@ def _estimate(args: argparse.Namespace, config: Config, source: LogSource,
             log = EstimateLog(args.mcap, metadata={"version": __version__, "config": config.source_text,
                                                    "command_line": _command_line(args)},
                               segment_seconds=args.segment_seconds)
-        # A replay sends nothing, but it logs what the node would have sent; with no log
-        # to keep them, the TFE_* frames are not encoded at all (5-10 % of a replay).
-        pipeline = Pipeline(config, log=log, transmit=config.bus.transmit and log is not None)
+        pipeline = replay_pipeline(config, log)
         summary = Summary(pipeline.period_ns)
         for t_ns, estimate in replay_frames(inputs(), pipeline):
             summary.add(t_ns, estimate)

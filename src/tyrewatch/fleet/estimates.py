@@ -66,16 +66,16 @@ def replay_to_parquet(log: Path, config: Config, out: Path,
     """Replay ``log`` with ``config`` and write its estimates to ``out``. Raises
     ``LogError`` (not a log at all) or :class:`NoFramesError` (no CAN frame in it), as
     ``tyrewatch replay`` refuses the same files."""
-    from tyrewatch.pipeline import Pipeline, replay_frames
+    from tyrewatch.pipeline import replay_frames, replay_pipeline
 
     source = open_log(log)
     frames = iter(source)
     first = next(frames, None)
     if first is None:
         raise NoFramesError(f"no CAN frames found ({source.stats.describe(source.unit)})")
-    # As tyrewatch replay without --mcap builds it: nothing to log, so no TFE_* frame is
-    # encoded (tests/test_batch.py holds the two to the same estimates).
-    pipeline = Pipeline(config, log=None, transmit=False)
+    # Exactly tyrewatch replay's without --mcap (tests/test_batch.py holds the two to the
+    # same estimates).
+    pipeline = replay_pipeline(config)
     speed = pipeline.estimator.inputs.signals
     writer = _Writer(out, metadata or {})
     try:
