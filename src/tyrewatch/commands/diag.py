@@ -16,20 +16,15 @@ import argparse
 import json
 import math
 import sys
-from collections.abc import Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from tqdm import tqdm
-
-from tyrewatch.commands import load_config_or_usage
+from tyrewatch.commands import load_config_or_usage, with_progress
 
 if TYPE_CHECKING:
-    import can
 
     from tyrewatch.config import Config
     from tyrewatch.diag.analysis import Report
-    from tyrewatch.logs import LogSource
 
 HELP = "bus diagnostics of a recording or of the live bus: what tyrewatch needs, and how healthy it is"
 EPILOG = """\
@@ -39,7 +34,6 @@ config, a LOG is read at 500 kbit/s and with no pinned sensor-node address.
 exit status: 0 healthy, 3 something tyrewatch needs is missing or unhealthy,
 2 bad usage, config or log, 1 runtime failure (the bus cannot be opened)"""
 DEFAULT_SECONDS = 10.0
-PROGRESS_EVERY = 512  # frames between progress-bar updates
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -91,27 +85,13 @@ def _from_log(path: Path, config: Config | None) -> Report:
     except LogError as exc:
         raise UsageError(str(exc)) from None
     analyzer = Analyzer(config)
-    analyzer.feed_all(_progress(source, path))
+    analyzer.feed_all(with_progress(source, f"reading {path.name}"))
     stats = source.stats
     if not analyzer.load.frames and not analyzer.load.error_frames:
         raise UsageError(f"{path}: no CAN frames found ({stats.describe(source.unit)})")
     log = {"format": source.format, "frames": stats.frames, "clean": stats.clean(),
            "describe": stats.describe(source.unit), "problems": list(stats.problems)}
     return analyzer.report({"kind": "log", "path": str(path)}, log=log)
-
-
-def _progress(source: LogSource, path: Path) -> Iterator[can.Message]:
-    """The frames, with a progress bar by bytes of the file when stderr is a terminal."""
-    show = sys.stderr.isatty()
-    with tqdm(total=source.size, unit="B", unit_scale=True, disable=not show, leave=False,
-              desc=f"reading {path.name}") as bar:
-        done = 0
-        for i, msg in enumerate(source):
-            if show and i % PROGRESS_EVERY == 0:
-                now = source.position
-                bar.update(now - done)
-                done = now
-            yield msg
 
 
 def _live(config: Config, seconds: float) -> Report | None:

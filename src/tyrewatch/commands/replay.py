@@ -22,9 +22,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import IO, TYPE_CHECKING
 
-from tqdm import tqdm
-
-from tyrewatch.commands import load_config_or_usage
+from tyrewatch.commands import load_config_or_usage, with_progress
 
 if TYPE_CHECKING:
     import can
@@ -42,7 +40,6 @@ LOG formats, by suffix: candump -L .log, Vector .asc and .blf, a tyrewatch .mcap
 far as they go and the summary says what was skipped. Frames a log marks as sent (Tx)
 are not inputs: they are neither estimated from nor played onto the bus.
 exit status: 0 done, 2 bad usage, config or log, 1 runtime failure"""
-PROGRESS_EVERY = 512  # frames between progress-bar updates: the bar must not cost time
 SKIP_GAP_S = 60.0  # --to-bus: pauses longer than this in the log are cut to this
 MAX_SEND_FAILURES = 100  # --to-bus: this many in a row means the bus is gone
 
@@ -83,7 +80,8 @@ def run(args: argparse.Namespace) -> int:
             raise UsageError(f"{out}: is LOG itself; choose another output file")
     if args.to_bus and not config.bus.transmit:
         raise UsageError(f"{args.config}: bus.transmit is false (listen only): --to-bus would send frames")
-    frames = iter(_progress(args, source))
+    frames = iter(with_progress(source, f"{'playing' if args.to_bus else 'replaying'} {args.log.name}",
+                                enabled=not args.quiet))
     # Before any output file or the bus is opened: a log with no frame is bad input.
     first = next(frames, None)
     if first is None:
@@ -122,23 +120,6 @@ def _same_file(a: Path, b: Path) -> bool:
 def _chain(first: can.Message, rest: Iterator[can.Message]) -> Iterator[can.Message]:
     yield first
     yield from rest
-
-
-def _progress(args: argparse.Namespace, source: LogSource) -> Iterator[can.Message]:
-    """The frames of ``source``, with a progress bar by bytes of the file when stderr is
-    a terminal."""
-    show = not args.quiet and sys.stderr.isatty()
-    with tqdm(total=source.size, unit="B", unit_scale=True, disable=not show, leave=False,
-              desc=f"{'playing' if args.to_bus else 'replaying'} {args.log.name}") as bar:
-        done = 0
-        for i, msg in enumerate(source):
-            if show and i % PROGRESS_EVERY == 0:
-                now = source.position
-                bar.update(now - done)
-                done = now
-            yield msg
-        if show:
-            bar.update(source.position - done)
 
 
 # ------------------------------------------------------------------------- estimating
