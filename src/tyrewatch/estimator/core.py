@@ -12,7 +12,7 @@ import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from enum import IntEnum
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -69,6 +69,9 @@ class AxleParams:
     brake_gain: float
 
 
+_XYZ = tuple[float, float, float]
+
+
 @dataclass(frozen=True)
 class EstimatorParams:
     rigid: dyn.RigidParams
@@ -123,8 +126,8 @@ class EstimatorParams:
         )
         return cls(
             rigid=dyn.RigidParams.from_config(tractor, trailer), axles=axles,
-            sensor_tractor=tuple(float(x) for x in val(tractor, "sensor_position")),
-            sensor_trailer=tuple(float(x) for x in val(trailer, "sensor_position")),
+            sensor_tractor=cast(_XYZ, tuple(float(x) for x in val(tractor, "sensor_position"))),
+            sensor_trailer=cast(_XYZ, tuple(float(x) for x in val(trailer, "sensor_position"))),
             cog_height_tractor=float(val(tractor, "cog_height")),
             cog_height_trailer=float(val(trailer, "cog_height")),
             **overrides,

@@ -513,8 +513,8 @@ class SuperTwistingDifferentiator:
         noise (1.2-2.2× its standard deviation in the benchmark). ``tol`` ≈ 3× that
         converged RMS is the intended use: ``GATE_TOL_X1`` for X1 (docs/differentiator.md,
         section 5)."""
-        tol = np.broadcast_to(np.asarray(tol, dtype=float), (self.n,)).tolist()
-        return np.array(self._converged(tol))
+        tols: list[float] = np.broadcast_to(np.asarray(tol, dtype=float), (self.n,)).tolist()
+        return np.array(self._converged(tols))
 
     def all_converged(self, tol: Sequence[float]) -> bool:
         """``all(converged(tol))`` for a per-signal ``tol`` sequence, without arrays."""

@@ -395,18 +395,18 @@ class Plausibility:
                                         found) and ARTICULATION in before:
             found.append(ARTICULATION)
         b_trailer, b_tractor = get("bellow_4", _NO_SIGNAL).time, get("bellow_0", _NO_SIGNAL).time
-        judged = self._bellows_judged
-        if b_trailer != judged[0] and t - runs[1] >= CHECK_EVERY:
+        bjudged = self._bellows_judged
+        if b_trailer != bjudged[0] and t - runs[1] >= CHECK_EVERY:
             self._check_siblings(t, min(t - runs[1], 0.1), signals, found)
-            runs[1], judged[0] = t, b_trailer
-        if b_tractor != judged[1] and t - runs[2] >= LOAD_EVERY:
+            runs[1], bjudged[0] = t, b_trailer
+        if b_tractor != bjudged[1] and t - runs[2] >= LOAD_EVERY:
             # The first: one bellow period (ASC4's), not the time since -inf.
             dtb = min(t - runs[2], LOAD_DT_MAX) if runs[2] > -math.inf else GROUPS["ASC4"][1]
             doubtful = frozenset(_BELLOW_NAMES[f] for f in (*found, *before) if f in _BELLOW_NAMES) \
                 if found or before else _NO_NAMES
             self._check_loads(t, dtb, signals, ax, doubtful)
             self.loads_ok = self._loads_consistent(dtb)
-            runs[2], judged[1] = t, b_tractor
+            runs[2], bjudged[1] = t, b_tractor
         until = self._until
         for f in found:
             if f not in until:
@@ -516,8 +516,8 @@ class Plausibility:
         ok = sorted(x for x in corr if math.isfinite(x))
         if len(ok) < 3:
             return
-        n = len(ok)
-        med = ok[n // 2] if n % 2 else (ok[n // 2 - 1] + ok[n // 2]) / 2
+        m = len(ok)
+        med = ok[m // 2] if m % 2 else (ok[m // 2 - 1] + ok[m // 2]) / 2
         a = dt / (WHEEL_TAU + dt)
         limit = WHEEL_LIMIT + WHEEL_SHARE * med
         lp = self._wheel_lp

@@ -447,7 +447,11 @@ class ReferenceEstimator:
             self._implausible_since = t
         plausible = ready and (self._implausible_since is None or t - self._implausible_since < 0.1)
         finite = ready and validity.finite({k: v for k, v in values.items() if fed[k]})
-        self.state = State(self.validity.update(t, seen_all, stale, converged, plausible, finite))
+        # Plain bools and ints: numpy's are not what the annotations say (a compiled
+        # validity module, mypyc's, refuses them).
+        level = self.validity.update(t, bool(seen_all), int(stale), bool(converged), bool(plausible),
+                                     bool(finite))
+        self.state = State(level)
         ok = validity.outputs_valid(self.state, stale)
         rollover = self._rollover_level
         values = {k: (v if ok[k] else None) for k, v in values.items()}

@@ -113,7 +113,7 @@ class AxleGeometry:
             if bump is not None and reb is not None and k:
                 damper_time_constant = (float(bump) / float(k), float(reb) / float(k))
         return cls(
-            name=str(getattr(axle, "name", "")), unit=axle.unit,
+            name=str(getattr(axle, "name", "")), unit=_unit_name(axle.unit),
             position=float(axle.position), mass=float(axle.mass),
             roll_inertia=float(axle.roll_inertia), track=float(axle.track),
             spring_track=float(axle.spring_track),
@@ -495,7 +495,7 @@ def _gain_table(period: float, iterations: int = 500) -> tuple[tuple[float, floa
         Pp = phi @ P @ phi.T + Q
         K = Pp[:, :, 0] / (Pp[:, 0, 0] + 1.0)[:, None]
         P = Pp - K[:, :, None] * Pp[:, None, 0, :]
-    return tuple(tuple(k) for k in K.tolist())
+    return tuple((k[0], k[1], k[2]) for k in K.tolist())
 
 
 class BellowPressureFilter:
@@ -668,6 +668,10 @@ class RolloverMonitor:
     enough for a driver to notice and shorter than the gap between two swings of a lane
     change (≈ 2 s at 60 km/h).
     """
+
+    level: int
+    _active: list[bool]
+    _last_in_band: list[float]
 
     def __init__(self, caution: float = 0.6, warning: float = 0.8, release: float = 0.05,
                  hold: float = 1.0):
