@@ -757,9 +757,9 @@ def _check_axle_set(problems: list[Problem], axles: list[_Table]) -> bool:
     """Names and order; True when the set is exactly front, rear, trailer1..N."""
     if not axles:
         return False
-    names = [t.values.get("name") for t in axles]
-    if any(n is None for n in names):
+    if any(t.values.get("name") is None for t in axles):
         return False  # already reported
+    names: list[str] = [t.values["name"] for t in axles]
     ok = True
     first: dict[str, int] = {}
     for i, n in enumerate(names, start=1):

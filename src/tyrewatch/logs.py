@@ -43,7 +43,7 @@ import io
 import re
 import struct
 import zlib
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Generator, Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO
@@ -628,7 +628,8 @@ class _AscCheck:
         return None
 
 
-def _text_frames(content: IO[bytes], fmt: str, stats: LogStats, damage: _Damage) -> Iterator[can.Message]:
+def _text_frames(content: IO[bytes], fmt: str, stats: LogStats, damage: _Damage
+                 ) -> Generator[can.Message, None, None]:
     asc = fmt == "asc"
     check: _CandumpCheck | _AscCheck = _AscCheck(damage, stats) if asc else _CandumpCheck(damage, stats)
     lines = _Lines(content, check, damage)
@@ -697,7 +698,7 @@ def _containers(body: _Body, stats: LogStats, damage: _Damage) -> Iterator[_Cont
         signature, _, _, size, kind = _BASE.unpack(head)
         if signature != b"LOBJ" or not _BASE.size <= size <= MAX_OBJECT:
             # A damaged size is not read through: it could hold the rest of the file.
-            problem = "no object signature" if signature != b"LOBJ" else f"object size {size}"
+            problem: str | None = "no object signature" if signature != b"LOBJ" else f"object size {size}"
             body.push_back(head[1:])
         else:
             data = body.read(size - _BASE.size)
@@ -862,7 +863,7 @@ def _segment(first: _Container, containers: Iterator[_Container],
         yield c
 
 
-def _blf_frames(content: IO[bytes], stats: LogStats, damage: _Damage) -> Iterator[can.Message]:
+def _blf_frames(content: IO[bytes], stats: LogStats, damage: _Damage) -> Generator[can.Message, None, None]:
     fixed = content.read(blf.FILE_HEADER_STRUCT.size)
     fields = blf.FILE_HEADER_STRUCT.unpack(fixed)
     size = fields[1]
@@ -899,7 +900,7 @@ def _blf_frames(content: IO[bytes], stats: LogStats, damage: _Damage) -> Iterato
 # ------------------------------------------------------------------------------ MCAP
 
 
-def _mcap_frames(content: IO[bytes], stats: LogStats) -> Iterator[can.Message]:
+def _mcap_frames(content: IO[bytes], stats: LogStats) -> Generator[can.Message, None, None]:
     """The /can/frames topic, read by tyrewatch.mcaplog (which skips damaged chunks and
     counts their bytes itself)."""
     from tyrewatch.mcaplog import ReadStats, iter_frames

@@ -31,11 +31,11 @@ import os
 import stat
 import struct
 import zlib
-from collections.abc import Callable, Collection, Iterator, Mapping
+from collections.abc import Callable, Collection, Generator, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import TracebackType
-from typing import IO, Any
+from typing import IO, Any, Literal
 
 import can
 import zstandard
@@ -740,7 +740,7 @@ class _Problems:
 class _Source:
     """A forward-only byte buffer over a stream whose read errors count as its end."""
 
-    def __init__(self, stream: IO[bytes], gz: bool):
+    def __init__(self, stream: IO[bytes] | gzip.GzipFile, gz: bool):
         self._read = getattr(stream, "read1", stream.read)
         self.buf = bytearray()
         self.pos = 0  # in buf
@@ -807,7 +807,7 @@ class _Source:
             self.fill(self.available + _BLOCK)
 
 
-def _open_source(source: Path | str | IO[bytes]) -> tuple[IO[bytes], bool, bool]:
+def _open_source(source: Path | str | IO[bytes]) -> tuple[IO[bytes] | gzip.GzipFile, bool, bool]:
     """(stream, is gzip, we opened it)."""
     if isinstance(source, str | os.PathLike):
         path = Path(source)
@@ -845,7 +845,8 @@ def iter_messages(source: Path | IO[bytes], topics: Collection[str] | None = Non
 _FOOTER = struct.Struct("<BQQQI")  # opcode, record length, summary start, summary offset start, crc
 
 
-def _summary_channels(stream: IO[bytes], topics: frozenset[str] | None) -> dict[int, tuple[str, bool] | None]:
+def _summary_channels(stream: IO[bytes] | gzip.GzipFile, topics: frozenset[str] | None
+                      ) -> dict[int, tuple[str, bool] | None]:
     """The channels of the file's summary section, when the stream can seek and the file
     ends with an intact footer and summary (CRC checked). Writers such as mcap's own (the
     simulator's drive.mcap) define each channel once, in the chunk where it is first used:
@@ -1023,7 +1024,7 @@ def _decompress(chunk: _ParsedChunk) -> bytes:
     if chunk.compression == "zstd":
         return zstandard.ZstdDecompressor().decompress(chunk.data, max_output_size=chunk.size)
     if chunk.compression == "lz4":
-        import lz4.frame  # type: ignore[import-not-found]  # optional, as in mcap itself
+        import lz4.frame  # optional, as in mcap itself
 
         return bytes(lz4.frame.decompress(chunk.data))
     if chunk.compression == "":
@@ -1078,7 +1079,7 @@ def _salvage(rest: bytes, start: int, channels: dict[int, tuple[str, bool] | Non
 
 def _inner(data: bytes, start: int, channels: dict[int, tuple[str, bool] | None],
            topics: frozenset[str] | None, stats: ReadStats, report: _Problems, partial: bool = False
-           ) -> Iterator[tuple[str, int, Any]]:
+           ) -> Generator[tuple[str, int, Any], None, bool]:
     """Yield the chunk's messages; return False if its records do not parse to the end."""
     pos, end = 0, len(data)
     unpack = _RECORD_HEAD.unpack_from
@@ -1101,7 +1102,7 @@ def _message(data: bytes, at: int, end: int, channels: dict[int, tuple[str, bool
              stats: ReadStats, report: _Problems) -> Iterator[tuple[str, int, Any]]:
     """The message whose record body is ``data[at:end]``, if its channel is wanted."""
     channel, _, log_time, _ = _MSG_BODY.unpack_from(data, at)
-    target = channels.get(channel, False)
+    target: tuple[str, bool] | Literal[False] | None = channels.get(channel, False)
     if target is False:
         channels[channel] = None  # report an unknown channel once
         report.add(f"Messages on channel {channel}, which no channel record defines, are skipped.")

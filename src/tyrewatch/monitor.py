@@ -105,16 +105,18 @@ class Monitor:
     def _replay(self, realtime: bool, wait: Callable[[float], bool]) -> Iterator[int]:
         from tyrewatch.logs import open_log
 
-        assert self.log is not None
+        path = self.log
+        assert path is not None
         state = self.state
 
         def frames() -> Iterator[can.Message]:
-            for msg in open_log(self.log):
+            for msg in open_log(path):
                 if msg.is_rx:
                     state.frame(msg)
                 yield msg
 
-        wall0 = log0 = None
+        wall0: float | None = None
+        log0 = 0  # set with wall0
         for t_ns, _ in replay_frames(frames(), self.pipeline):
             if realtime:
                 if wall0 is None:

@@ -20,6 +20,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from matplotlib.axes import Axes
@@ -278,7 +279,7 @@ def save(figs: list[tuple[str, Figure]], out: Path) -> list[Path]:
     for path, (_, fig) in zip(paths, figs, strict=True):
         # zlib level 1: a third less encoding time than the default (≈0.15 s a report) for
         # files ≈5 % larger.
-        extra = {"pil_kwargs": {"compress_level": 1}} if path.suffix.lower() == ".png" else {}
+        extra: dict[str, Any] = {"pil_kwargs": {"compress_level": 1}} if path.suffix.lower() == ".png" else {}
         # Through create_private: a report shows the truck's loads, 0640 as its logs are
         # (savefig on a name creates 0666 & ~umask). A file object needs the format named.
         with create_private(path) as f:

@@ -66,9 +66,10 @@ def run(args: argparse.Namespace) -> int:
         report = _from_log(args.log, config)
     else:
         assert config is not None
-        report = _live(config, args.seconds or DEFAULT_SECONDS)
-        if report is None:
+        live = _live(config, args.seconds or DEFAULT_SECONDS)
+        if live is None:
             return 1
+        report = live
     _print(report, args.json)
     return report.exit_status
 

@@ -69,6 +69,7 @@ class Daemon:
         self.transmit = config.bus.transmit
         self.link = BusLink(config.bus, factory=self.hooks.bus_factory)
         self.log: Any = None
+        self._deferred: DeferredLog | None = None  # the pipeline's log while self.log is open
         self.pipeline = Pipeline(config, transmit=self.transmit, log_outputs=False)
         self.pipeline.extra_diagnostics = self._diagnostics
         self.period_ns = self.pipeline.period_ns
@@ -112,7 +113,7 @@ class Daemon:
             "version": __version__, "config": self.config.source_text, "command_line": self.command_line,
             "start_time_ns": str(start_wall_ns), "channel": str(self.config.bus.channel),
         }, segment_seconds=self.config.daemon.segment_seconds)
-        self.pipeline.log = DeferredLog(self.log)
+        self.pipeline.log = self._deferred = DeferredLog(self.log)
         log.info("logging to %s", path)
 
     def apply_system_settings(self) -> list[str]:
@@ -237,8 +238,8 @@ class Daemon:
 
     def _write_log(self) -> None:
         """The cycle's records, after its frames went out (see DeferredLog)."""
-        if self.log is not None:
-            self.pipeline.log.flush()
+        if self._deferred is not None:
+            self._deferred.flush()
             self._watch_log()
 
     def _send(self, frames: list[can.Message], t_ns: int) -> None:
@@ -308,7 +309,7 @@ class Daemon:
         gc.enable()
         self.notifier.stopping()
         self.link.close()
-        if self.log is not None:
-            self.pipeline.log.flush()
+        if self._deferred is not None:
+            self._deferred.flush()
             self.log.close()
             log.info("MCAP closed: %s", ", ".join(str(p) for p in self.log.paths))

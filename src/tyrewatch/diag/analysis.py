@@ -422,6 +422,7 @@ class Analyzer:
                 warnings.append(f"also sent by {_addresses(others)}: ignored (bus.sensor_node_address "
                                 f"pins {hex_address(pinned)})")
             else:
+                assert used is not None  # frames: a stream, whose source is used when none is active
                 problems.append(f"sent by {len(sources)} sources ({_addresses(sources)}): the decoder keeps "
                                 f"the first it hears ({hex_address(used)}) and drops the others, so which "
                                 f"one is used depends on start-up order")
@@ -496,9 +497,10 @@ class Analyzer:
                                                            f"{', '.join(names)}"))
         for name in network.cannot_claim:
             out.append(Finding("warning", "address claim", f"NAME {name} could not claim an address"))
-        own = self.config.bus.preferred_address if self.config is not None else None
-        if own is not None:
-            ours = Name(identity_number=self.config.bus.name_identity)
+        config = self.config
+        own = config.bus.preferred_address if config is not None else None
+        if config is not None and own is not None:
+            ours = Name(identity_number=config.bus.name_identity)
             for c in network.address_claims:
                 if c.address == own and c.name != str(ours):
                     out.append(Finding("warning", "address claim", f"tyrewatch's preferred address "

@@ -140,10 +140,10 @@ class MonitorState:
         for pgn in sorted(self._times):
             if pgn in inputs_pgns or t is None:
                 continue
-            g = self.db.by_pgn.get(pgn)
-            others.append((pgn, g.name if g is not None else "unknown", self._rate(pgn, t)))
+            group = self.db.by_pgn.get(pgn)
+            others.append((pgn, group.name if group is not None else "unknown", self._rate(pgn, t)))
         if e is None:
-            estimates = tuple((n, None) for n in OUTPUT_NAMES)
+            estimates: tuple[tuple[str, float | None], ...] = tuple((n, None) for n in OUTPUT_NAMES)
             state, rollover = "starting", "none"
         else:
             estimates = tuple((n, _finite(e.values.get(n))) for n in OUTPUT_NAMES)

@@ -33,6 +33,7 @@ import math
 from array import array
 from collections import Counter
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -122,8 +123,8 @@ def judge(stream: Stream | None, cycle: float | None, span: tuple[float, float] 
     limit = GAP_FACTOR * median
     gaps = int(np.count_nonzero(d > limit)) + sum(1 for s in silences if s > limit)
     longest = max(float(d.max()), *silences) if silences else float(d.max())
-    timing = dict(mean_period=float(d.mean()), median_period=median, jitter_p50=p50, jitter_p99=p99,
-                  longest_silence=longest, gaps=gaps)
+    timing: dict[str, Any] = dict(mean_period=float(d.mean()), median_period=median, jitter_p50=p50,
+                                  jitter_p99=p99, longest_silence=longest, gaps=gaps)
     if cycle is None:
         return Timing(**timing, verdict=None, reasons=())
     reasons_list = []

@@ -115,7 +115,7 @@ def _expand_local(text: str) -> list[str]:
     matches = sorted(glob.glob(str(path), recursive=True))
     if not matches:
         raise InputError(f"{text}: matches nothing")
-    files: list[str] = []
+    files = []
     for m in matches:
         files += _walk(Path(m)) if os.path.isdir(m) else _keep([m])
     if not files:

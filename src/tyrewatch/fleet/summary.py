@@ -153,11 +153,11 @@ def trip_summary(columns: Mapping[str, np.ndarray], period_ns: int, limits: Limi
         out["peak_abs_ltr"], out["peak_abs_ltr_t_s"] = float(worst[k]), when(k)
         out["p99_abs_ltr"] = float(np.percentile(worst[ok], 99))
     with np.errstate(invalid="ignore"):  # NaN compares false: not valid, not above
-        out["ltr_caution_s"] = seconds(np.count_nonzero(worst >= limits.caution))
-        out["ltr_warning_s"] = seconds(np.count_nonzero(worst >= limits.warning))
+        out["ltr_caution_s"] = seconds(int(np.count_nonzero(worst >= limits.caution)))
+        out["ltr_warning_s"] = seconds(int(np.count_nonzero(worst >= limits.warning)))
     rollover = np.asarray(columns["rollover"])
-    out["rollover_caution_s"] = seconds(np.count_nonzero(rollover >= 1))
-    out["rollover_warning_s"] = seconds(np.count_nonzero(rollover >= 2))
+    out["rollover_caution_s"] = seconds(int(np.count_nonzero(rollover >= 1)))
+    out["rollover_warning_s"] = seconds(int(np.count_nonzero(rollover >= 2)))
 
     window = max(1, round(limits.overload_window / dt))
     totals = {"overloads": 0, "wear": 0.0, "esal_km": 0.0}

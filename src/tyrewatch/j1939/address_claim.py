@@ -130,7 +130,9 @@ class Name:
     def from_value(cls, value: int) -> Name:
         if not 0 <= value < 1 << 64:
             raise ValueError(f"NAME {value:#x}: not a 64-bit number")
-        return cls(**{f: (value >> start) & ((1 << width) - 1) for f, start, width in _FIELDS})
+        # Any: arbitrary_address_capable arrives as 0 or 1, which __post_init__ makes a bool.
+        fields: dict[str, Any] = {f: (value >> start) & ((1 << width) - 1) for f, start, width in _FIELDS}
+        return cls(**fields)
 
     def encode(self) -> bytes:
         """The 8 data bytes of Address Claimed (little-endian: identity number first)."""

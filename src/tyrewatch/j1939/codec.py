@@ -184,7 +184,10 @@ class J1939Database:
 
     def __init__(self, path: Path | str | None = None) -> None:
         self.path = Path(path) if path is not None else dbc_path()
-        self.dbc = cantools.database.load_file(str(self.path))
+        dbc = cantools.database.load_file(str(self.path))
+        if not isinstance(dbc, cantools.database.Database):  # a .cdd gives a diagnostics database
+            raise ValueError(f"{self.path}: not a CAN database")
+        self.dbc = dbc
         self.by_pgn: dict[int, GroupDef] = {}
         self.by_name: dict[str, GroupDef] = {}
         for message in self.dbc.messages:
@@ -281,7 +284,8 @@ def _unpacking(group: GroupDef) -> tuple[str, list[str]] | None:
         if cells.setdefault(first, cell) != cell:
             return None  # a byte shared by a whole field and a part of one
         exprs.append((first, s.start % 8, s.length))
-    fmt, name_of, at = "<", {}, 0
+    name_of: dict[int, str] = {}
+    fmt, at = "<", 0
     for first in sorted(cells):
         size, code = cells[first]
         if first < at:
@@ -471,7 +475,8 @@ class InputDecoder:
     def _decode_new(self, msg: can.Message) -> Decoded | None:
         """Every check, in the order of ``REJECTIONS``; remembers an accepted identifier."""
         if msg.is_error_frame or msg.is_remote_frame or not msg.is_extended_id:
-            return self._reject_frame(msg)
+            self._reject_frame(msg)
+            return None
         can_id = msg.arbitration_id
         if not 0 <= can_id <= 0x1FFFFFFF:
             self.counters["standard_id"] += 1  # not a 29-bit identifier either
@@ -480,7 +485,8 @@ class InputDecoder:
         route = self._plans.get(pgn)
         source = can_id & 0xFF
         if route is None:
-            return self._reject_pgn(pgn, source)
+            self._reject_pgn(pgn, source)
+            return None
         seen = self.seen_sources.get(pgn)
         if seen is None:
             self.seen_sources[pgn] = {source}

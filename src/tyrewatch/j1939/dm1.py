@@ -34,7 +34,7 @@ group. docs/j1939.md proposes this for the contract.
 from __future__ import annotations
 
 from collections.abc import Iterable, Mapping
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import can
 
@@ -117,7 +117,7 @@ def input_dtcs(stale_bits: int, errors: Mapping[str, Iterable[str]] | None = Non
     every required signal of a stale group), ``errors`` group → signals received with the
     error indicator (FMI 19, which replaces FMI 9 for that SPN). Signals the estimator
     does not use are no DTC."""
-    in_error = set()
+    in_error: set[int] = set()
     for group, signals in (errors or {}).items():
         spns = INPUT_SPNS.get(group, {})
         in_error.update(spns[s] for s in signals if s in spns)
@@ -182,11 +182,14 @@ class Dm1:
 
     def poll(self, t: float) -> list[can.Message]:
         """The DM1 when one is due (the first poll, then every ``period``), else nothing."""
-        if self._next_due is not None and t < self._next_due:
+        due = self._next_due
+        if due is not None and t < due:
             return []
         # Keep to the 1 s grid unless a whole period was missed (e.g. the loop stalled).
-        late = self._next_due is None or t - self._next_due >= self.period
-        self._next_due = t + self.period if late else self._next_due + self.period
+        if due is None or t - due >= self.period:
+            self._next_due = t + self.period
+        else:
+            self._next_due = due + self.period
         return self.frames(t)
 
     def update(self, active: Iterable[Dtc], t: float) -> list[can.Message]:
@@ -204,7 +207,7 @@ class Dm1Source:
     in error (only those). Frames as :meth:`Dm1.frames`, from ``source_address``.
     """
 
-    def __init__(self, source_address: int | None = 0xA0, **options: float) -> None:
+    def __init__(self, source_address: int | None = 0xA0, **options: Any) -> None:
         self.dm1 = Dm1(source_address, **options)
 
     def update(self, t: float, stale_bits: int,

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -155,7 +156,8 @@ class TruckModel:
         # A smooth road costs nothing per step.
         self._flat = not (np.any(self.road.left) or np.any(self.road.right))
         self.zroad_prev = self._road_height()
-        self.out: dict[str, object] = {}
+        # Any: arrays of different shapes, and tuples (hitch_world), that readers index.
+        self.out: dict[str, Any] = {}
         self._evaluate(Controls(brake_pressure=np.zeros(N_WHEELS)), dt=0.0)
 
     def __getattr__(self, name: str) -> np.ndarray:

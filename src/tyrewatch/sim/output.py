@@ -99,7 +99,7 @@ def read_truth_csv(path: Path) -> dict[str, np.ndarray]:
     with path.open(encoding="ascii") as f:
         names = f.readline().strip().split(",")
         rows = [line.rstrip("\n").split(",") for line in f]
-    out = {"time_ns": np.array([int(r[0]) for r in rows], dtype=np.int64)}
+    out: dict[str, np.ndarray] = {"time_ns": np.array([int(r[0]) for r in rows], dtype=np.int64)}
     values = np.array([r[1:] for r in rows], dtype=np.float64).reshape(len(rows), len(names) - 1)
     for i, name in enumerate(names[1:]):
         out[name] = values[:, i]
@@ -111,10 +111,10 @@ def write_candump(frames: list[Frame], path: Path, channel: str = "can0") -> Non
     daemon's logs are: 0640 or stricter whatever the umask)."""
     with io.TextIOWrapper(create_private(path), encoding="ascii", newline="\n") as f, \
             can.CanutilsLogWriter(f, channel=channel) as writer:
-        for f in frames:
+        for frame in frames:
             writer.on_message_received(can.Message(
-                timestamp=f.timestamp_ns / 1e9, arbitration_id=f.arbitration_id,
-                is_extended_id=True, data=f.data, channel=channel, is_rx=True))
+                timestamp=frame.timestamp_ns / 1e9, arbitration_id=frame.arbitration_id,
+                is_extended_id=True, data=frame.data, channel=channel, is_rx=True))
 
 
 def write_mcap(frames: list[Frame], path: Path, config_text: str, command: str) -> None:

@@ -48,7 +48,10 @@ class Frame:
 
 @lru_cache(maxsize=1)
 def database() -> cantools.database.Database:
-    return cantools.database.load_file(str(dbc_path()))
+    db = cantools.database.load_file(str(dbc_path()))
+    if not isinstance(db, cantools.database.Database):  # a .cdd gives a diagnostics database
+        raise ValueError(f"{dbc_path()}: not a CAN database")
+    return db
 
 
 def _specific_force(res: SimResult, unit: int, p: tuple[float, float, float]) -> tuple[np.ndarray, ...]:
@@ -85,7 +88,7 @@ def physical_signals(res: SimResult, rng: np.random.Generator, articulation_sens
     None for a field this truck leaves not available}). ``noise_sd`` replaces ``NOISE``."""
     sd = NOISE if noise_sd is None else noise_sd
     tk = res.truck
-    n = res.data.shape[0]
+    n: int = res.data.shape[0]
 
     def noise(key: str) -> np.ndarray:
         return rng.normal(0.0, sd[key], n)

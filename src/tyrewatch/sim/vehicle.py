@@ -9,6 +9,7 @@ front axle and the trailer's king pin; ``x`` is positive forward (ISO 8855).
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
 
@@ -206,7 +207,7 @@ def default_truck(payload: float = 22450.0) -> Truck:
         sensor_x=-0.8, sensor_y=0.0, sensor_height=0.85,
         hitch_x=-3.5, spring_mount_height=0.75, drag_area=4.0, drag_height=1.9,
     )
-    common = dict(tyre_vertical_damping=1500.0)
+    common: dict[str, Any] = dict(tyre_vertical_damping=1500.0)
     axles = (
         AxleSpec("front", 0, 0.0, 700.0, 300.0, 2.05, 1.0, 0.050, 4.0e5, 1.2e4, 2.4e4,
                  9.5e5, twin=False, wheel_inertia=10.0, brake_gain=20.0, steered=True,
