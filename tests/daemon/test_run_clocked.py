@@ -348,3 +348,40 @@ def test_a_full_disk_stops_logging_not_estimating(drive, tmp_path: Path) -> None
     before, after = forces_of(log.paths[0]), forces_of(log.paths[-1])
     assert max(before) - WALL0 <= 3.0e9 and min(after) - WALL0 >= 6.0e9
     assert max(after) - WALL0 >= 8.5e9
+
+
+def test_garbage_inputs_are_reported_and_estimation_recovers(drive, tmp_path: Path, caplog) -> None:
+    """Wheel speeds and yaw rates random over their fields for 1 s (3-4 s), from their own
+    senders: the estimator restarts its differentiator and observer on such values; the
+    daemon says so in its log and in /diagnostics, and the estimate is valid again."""
+    import random
+
+    from tyrewatch import faults
+
+    folder, frames = drive
+    rng = random.Random(5)
+    t0 = frames[0].timestamp
+    for group, names in (("HRW", ("FrontAxleLeftWheelSpeed", "FrontAxleRightWheelSpeed",
+                                  "RearAxleLeftWheelSpeed", "RearAxleRightWheelSpeed")),
+                         ("VDC2", ("YawRate", "LateralAcceleration", "LongitudinalAcceleration")),
+                         ("TRLR_DYN", ("TrailerYawRate",))):
+        for name in names:
+            frames = faults.modify_signal(frames, group, name, lambda _t, _v: rng.uniform(-200.0, 250.0),
+                                          start=t0 + 3.0, end=t0 + 4.0)
+    with caplog.at_level("WARNING", logger="tyrewatch"):
+        daemon, _ = run_daemon(folder, tmp_path, frames, 1000)
+    warned = [r.getMessage() for r in caplog.records if "inputs no truck produces" in r.getMessage()]
+    assert warned, [r.getMessage() for r in caplog.records]
+    diagnostics = [body for _, _, body in iter_messages(daemon.log.paths[0], ["/diagnostics"], ReadStats())]
+    last = diagnostics[-1]["estimator"]
+    assert last["differentiator_restarts"] > 0, last
+    forces = forces_of(daemon.log.paths[0])
+    assert forces[max(forces)]["state"] == "valid"
+
+
+def test_a_clean_drive_restarts_nothing(normal) -> None:
+    """The restarts' thresholds are far above what a truck does (8.7-20× on the bundled
+    drives): on a clean drive neither the differentiator nor the observer restarts."""
+    daemon, _ = normal
+    d = daemon.pipeline.estimate.diagnostics
+    assert d["differentiator_restarts"] == 0 and d["observer_restarts"] == 0, d

@@ -79,6 +79,7 @@ class Daemon:
         self.late_cycles = 0  # computed after their deadline had passed: logged, not sent
         self.late_frames = 0  # reached the loop after the cycle they belong to had run
         self._reported_drops = 0  # kernel receive-buffer drops already warned about
+        self._reported_restarts = (0, 0)  # the estimator's (differentiator, observer) restarts, warned
         self._ready_sent = False
         self._status_text = ""
         self._log_error: str | None = None
@@ -232,9 +233,22 @@ class Daemon:
                         "and bus.rx_overflow in /diagnostics; docs/deploy.md: net.core.rmem_max)",
                         drops - self._reported_drops, drops)
             self._reported_drops = drops
+        self._warn_restarts()
         return {"loop": self._loop_figures(), "j1939": self.node.diagnostics(),
                 "bus": {"state": link.state, "problem": link.problem, **link.counters,
                         "error_frames": dict(link.errors)}}
+
+    def _warn_restarts(self) -> None:
+        """Inputs no truck produces (a sender gone mad, a fuzzer) restart the estimator's
+        differentiator and observer: said once per report period in which they did."""
+        est = self.pipeline.estimator
+        now = (int(getattr(est.diff, "restarts", 0)), est.observer_restarts)
+        d, o = now[0] - self._reported_restarts[0], now[1] - self._reported_restarts[1]
+        if d or o:
+            log.warning("inputs no truck produces: the differentiator restarted %d signal(s) and the "
+                        "observer %d time(s) in the last report period (estimator.differentiator_restarts "
+                        "and observer_restarts in /diagnostics; DM1 names the inputs found erratic)", d, o)
+            self._reported_restarts = now
 
     def _write_log(self) -> None:
         """The cycle's records, after its frames went out (see DeferredLog)."""
