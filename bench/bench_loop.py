@@ -236,7 +236,20 @@ def listen(bus: can.BusABC, stop: threading.Event, got: list[tuple[float, int]])
             got.append((msg.timestamp, msg.arbitration_id))
 
 
+def cpu_jiffies() -> tuple[int, int]:
+    """(steal, all) CPU time of the machine so far, in jiffies (/proc/stat): on a shared
+    virtual machine the hypervisor's steal shows in the jitter as nothing else does."""
+    try:
+        with open("/proc/stat") as f:
+            fields = [int(x) for x in f.readline().split()[1:]]
+    except (OSError, ValueError):
+        return 0, 0
+    # user nice system idle iowait irq softirq steal [guest guest_nice: inside user/nice]
+    return (fields[7] if len(fields) > 7 else 0), sum(fields[:8])
+
+
 def realtime(folder: Path, seconds: float, mcap: bool, shift_ms: float, breakdown: bool) -> dict[str, Any]:
+    steal0, all0 = cpu_jiffies()
     frames, period, phase = drive_frames(folder)
     with tempfile.TemporaryDirectory(prefix="bench-loop-") as tmp_name:
         tmp = Path(tmp_name)
@@ -271,7 +284,9 @@ def realtime(folder: Path, seconds: float, mcap: bool, shift_ms: float, breakdow
         rss1 = vm_rss_kb()
         assert status == [0], status
         mcap_bytes = sum(p.stat().st_size for p in daemon.log.paths) if daemon.log is not None else 0
-    return analyse(daemon, got, sent[0], rss0, rss1, mcap_bytes)
+    steal1, all1 = cpu_jiffies()
+    return analyse(daemon, got, sent[0], rss0, rss1, mcap_bytes) | {
+        "steal_pct": 100 * (steal1 - steal0) / (all1 - all0) if all1 > all0 else math.nan}
 
 
 def analyse(daemon: ProbedDaemon, got: list[tuple[float, int]], peer_sent: int, rss0: int, rss1: int,
@@ -342,7 +357,8 @@ def report_realtime(r: dict[str, Any], seconds: float, mcap: bool) -> list[tuple
         return f"{pct(xs, 50):7.3f} {pct(xs, 99):7.3f} {max(xs, default=math.nan):7.3f}"
 
     print(f"\n## part 1: real time, virtual bus, {seconds:g} s ({r['wall']:.1f} s after {WARMUP:g} s "
-          f"warm-up), MCAP {'on' if mcap else 'off'}; {load_line()}")
+          f"warm-up), MCAP {'on' if mcap else 'off'}; {load_line()}; the hypervisor's steal "
+          f"{r['steal_pct']:.1f} % of the machine's CPU time over the run")
     print(f"  traffic: {r['in_per_s']:.0f} input frames/s applied, {r['out_per_s']:.0f} frames/s sent by the "
           f"daemon: {r['in_per_s'] + r['out_per_s']:.0f} frames/s on the bus")
     print(f"  cycles: {r['cycles']} ({r['on_time']} on time, {r['late_cycles']} late: computed, not sent); "
