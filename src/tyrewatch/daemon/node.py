@@ -241,8 +241,7 @@ class Daemon:
     def _warn_restarts(self) -> None:
         """Inputs no truck produces (a sender gone mad, a fuzzer) restart the estimator's
         differentiator and observer: said once per report period in which they did."""
-        est = self.pipeline.estimator
-        now = (int(getattr(est.diff, "restarts", 0)), est.observer_restarts)
+        now = self.pipeline.estimator.restarts()
         d, o = now[0] - self._reported_restarts[0], now[1] - self._reported_restarts[1]
         if d or o:
             log.warning("inputs no truck produces: the differentiator restarted %d signal(s) and the "

@@ -557,6 +557,11 @@ class Estimator:
                          "roll_gradient_tractor": roll1.gradient, "roll_gradient_trailer": roll2.gradient,
                          **self._check_diagnostics()})
 
+    def restarts(self) -> tuple[int, int]:
+        """(differentiator signals, observer) restarted on inputs no truck makes, since start
+        (the filtered-difference peer's differentiator never restarts)."""
+        return int(getattr(self.diff, "restarts", 0)), self.observer_restarts
+
     def _check_diagnostics(self) -> dict[str, float]:
         """The plausibility checks' figures for /diagnostics: the axle loads the bellows
         carry over the configured ones, how many inputs are found erratic."""
@@ -565,8 +570,9 @@ class Estimator:
         out["erratic_inputs"] = float(len(chk.erratic))
         # Restarts of the differentiator's signals and of the observer on inputs no truck
         # makes (counts since start): non-zero only after garbage.
-        out["differentiator_restarts"] = float(getattr(self.diff, "restarts", 0))
-        out["observer_restarts"] = float(self.observer_restarts)
+        d, o = self.restarts()
+        out["differentiator_restarts"] = float(d)
+        out["observer_restarts"] = float(o)
         return out
 
     def _derivatives(self, sig: Mapping[str, Signal], t: float, dt: float) -> tuple[list[float], list[float]]:
