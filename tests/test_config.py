@@ -160,6 +160,36 @@ def test_axle_dataclass_fields_are_the_toml_keys():
     assert [f for f in AxleConfig.__dataclass_fields__] == list(BASE["axle"][0])
 
 
+def test_damper_keys_are_optional_and_reach_the_vertical_forces(tmp_path: Path):
+    """spring_rate, damper_bump and damper_rebound (tyrewatch's extension of [[axle]]):
+    given, each axle's damper time constants are damper / spring rate; left out, the file
+    is still valid and the damper term is off for that axle, and check-config says so."""
+    from tyrewatch.pipeline import Pipeline
+
+    est = Pipeline(load_config(write(tmp_path, base()))).estimator
+    taus = [a.damper_time_constant for a in est.vertical.axles.axles]
+    expected = [(a["damper_bump"] / a["spring_rate"], a["damper_rebound"] / a["spring_rate"])
+                for a in BASE["axle"]]
+    assert taus == expected
+    assert taus[0] == pytest.approx((0.03, 0.06))  # the simulator's front axle, docs/vertical.md
+    data = base()
+    for a in data["axle"]:
+        for key in ("spring_rate", "damper_bump", "damper_rebound"):
+            del a[key]
+    data["axle"][1].update(spring_rate=8.0e5, damper_bump=1.8e4, damper_rebound=3.6e4)
+    config = load_config(write(tmp_path, data))
+    assert config.axles[0].spring_rate is None
+    taus = [a.damper_time_constant for a in Pipeline(config).estimator.vertical.axles.axles]
+    assert taus == [None, (1.8e4 / 8.0e5, 3.6e4 / 8.0e5), None, None, None]
+    out = check_config(write(tmp_path, data)).stdout
+    assert "rear: 800 kN/m, 18/36 kN s/m" in out
+    assert "not given for front, trailer1, trailer2, trailer3" in out
+    for key in ("spring_rate", "damper_bump", "damper_rebound"):
+        del data["axle"][1][key]
+    out = check_config(write(tmp_path, data)).stdout
+    assert "dampers    not given: the vertical forces leave the dampers' force out" in out
+
+
 # ---------------------------------------------------------------- broken files
 
 
@@ -178,6 +208,12 @@ def _del(table: str, key: str) -> Callable[[dict], None]:
 def _axle(i: int, key: str, value: Any) -> Callable[[dict], None]:
     def edit(d: dict) -> None:
         d["axle"][i - 1][key] = value
+    return edit
+
+
+def _del_axle(i: int, key: str) -> Callable[[dict], None]:
+    def edit(d: dict) -> None:
+        del d["axle"][i - 1][key]
     return edit
 
 
@@ -306,6 +342,16 @@ BROKEN: list[tuple[str, Callable[[dict], None], str, str]] = [
      "out of range"),
     ("brake-gain", _axle(2, "brake_gain", 0.12), "axle[2].brake_gain", "1..100 N m/kPa"),
     ("bellow-area", _axle(1, "bellow_area", 35.0), "axle[1].bellow_area", "out of range"),
+    # the optional damper keys: in N/m and N s/m (kN by mistake is out of range), all three
+    ("spring-rate-in-kN", _axle(1, "spring_rate", 400.0), "axle[1].spring_rate",
+     "400 N/m is out of range 10000..1e+07 N/m"),
+    ("damper-negative", _axle(3, "damper_rebound", -5.0e4), "axle[3].damper_rebound",
+     "must be more than 0 and at most 500000 N s/m"),
+    ("damper-string", _axle(2, "damper_bump", "18000"), "axle[2].damper_bump", "must be a number"),
+    ("damper-without-spring", _del_axle(4, "spring_rate"), "axle[4].spring_rate",
+     "damper_bump, damper_rebound given, so spring_rate must be too"),
+    ("spring-without-dampers", lambda d: [d["axle"][0].pop(k) for k in ("damper_bump", "damper_rebound")],
+     "axle[1].damper_bump", "spring_rate given, so damper_bump and damper_rebound must be too"),
     ("rate-low", _set("estimator", "rate_hz", 5), "estimator.rate_hz", "10..1000 Hz"),
     ("rate-high", _set("estimator", "rate_hz", 2000.0), "estimator.rate_hz", "out of range"),
     ("method", _set("estimator", "method", "ekf"), "estimator.method", "not one of"),
@@ -457,8 +503,8 @@ def test_summary(tmp_path: Path):
                   "sensor node pinned to 0xA1", "100 Hz", "8000 kg", "30000 kg",
                   "wheelbase 3.800 m", "king-pin load 78.6 kN", "static load"):
         assert words in out, words
-    rows = [line.split() for line in out.splitlines() if line.strip().startswith(
-        ("front ", "rear ", "trailer1", "trailer2", "trailer3"))]
+    rows = [r for r in (line.split() for line in out.splitlines())
+            if r and r[0] in ("front", "rear", "trailer1", "trailer2", "trailer3")]
     assert [r[0] for r in rows] == ["front", "rear", "trailer1", "trailer2", "trailer3"]
     assert rows[0][-2:] == ["29.95", "kN"] and rows[1][-2:] == ["48.60", "kN"]
     assert len(out.splitlines()) <= 24  # one screen

@@ -35,7 +35,9 @@ semi-trailer and axle, with room to spare):
   and ``rear.position`` equals ``-tractor.cog_to_rear_axle`` within
   ``AXLE_POSITION_TOL``; the mean of the trailer axle positions equals
   ``-trailer.cog_to_axle_group`` within ``AXLE_GROUP_TOL``; neighbouring trailer axles
-  are at least two wheel radii apart (the tyres must not overlap).
+  are at least two wheel radii apart (the tyres must not overlap); the optional
+  ``spring_rate``, ``damper_bump`` and ``damper_rebound`` (``AXLE_DAMPER_LIMITS``) come
+  all three or not at all.
 """
 
 from __future__ import annotations
@@ -97,6 +99,16 @@ AXLE_LIMITS: dict[str, tuple[float, float]] = {
     "bellow_area": (0.005, 0.3),  # m², one side
     "brake_gain": (1.0, 100.0),  # N m per kPa, one wheel end
 }
+# Optional [[axle]] keys (an extension of INTERFACE.md §3, docs/vertical.md): the air
+# spring's rate at ride height and the dampers' coefficients, one side, from the
+# suspension's datasheet. Given all three, the vertical forces add the dampers' force,
+# which the bellow pressure does not contain; absent, they are left out.
+AXLE_DAMPER_LIMITS: dict[str, tuple[float, float]] = {
+    "spring_rate": (1.0e4, 1.0e7),  # N/m, one side at ride height
+    "damper_bump": (0.0, 5.0e5),  # N s/m, one side, compression
+    "damper_rebound": (0.0, 5.0e5),  # N s/m, one side, extension
+}
+AXLE_DAMPER_KEYS = tuple(AXLE_DAMPER_LIMITS)
 WHEELBASE = (2.5, 7.0)  # m, tractor cog_to_front_axle + cog_to_rear_axle
 KINGPIN_TO_AXLE_GROUP = (3.0, 14.0)  # m, trailer hitch_to_cog + cog_to_axle_group
 HITCH_BEHIND_REAR_AXLE = 1.5  # m, the fifth wheel at most this far behind the rear axle
@@ -243,6 +255,9 @@ class AxleConfig:
     spring_track: float
     bellow_area: float
     brake_gain: float
+    spring_rate: float | None = None
+    damper_bump: float | None = None
+    damper_rebound: float | None = None
 
 
 @dataclass(frozen=True)
@@ -546,6 +561,7 @@ _UNITS = {
     "wheel_inertia": "kg m²", "engine_reference_torque": "N m", "brake_gain": "N m/kPa",
     "bellow_area": "m²", "steering_ratio": "", "final_drive_ratio": "", "driveline_efficiency": "",
     "rolling_resistance": "",
+    "spring_rate": "N/m", "damper_bump": "N s/m", "damper_rebound": "N s/m",
 }
 # Coefficients that may be exactly zero (a lossless tyre is an idealisation, not an error).
 _ZERO_ALLOWED = {"rolling_resistance"}
@@ -740,8 +756,15 @@ def _read_axles(problems: list[Problem], raw: Any) -> list[_Table]:
         t.string("unit", choices=UNITS)
         for key in AXLE_LIMITS:
             _read_limited(t, AXLE_LIMITS, key)
+        for key, limits in AXLE_DAMPER_LIMITS.items():
+            t.number(key, limits, _UNITS[key], required=False, default=None)
         t.unknown_keys()
         v = t.values
+        given = [k for k in AXLE_DAMPER_KEYS if k in t.raw]
+        if given and len(given) < len(AXLE_DAMPER_KEYS):
+            missing = [k for k in AXLE_DAMPER_KEYS if k not in t.raw]
+            t.problem(missing[0], f"missing: {', '.join(given)} given, so "
+                      f"{' and '.join(missing)} must be too (the damper term needs all three)")
         if t.ok("name", "unit"):
             expected = "tractor" if v["name"] in TRACTOR_AXLES else "trailer"
             if v["unit"] != expected:

@@ -7,7 +7,8 @@ and jitter; they are asserted as written, not loosened:
   noise around zero and the peak is no scale: ≤ 1 % of the unit's weight);
 - longitudinal forces: RMS ≤ 15 % of the peak, or ≤ 1 % of the unit's weight when the
   peak is small (the unit: tractor for fx_front/fx_rear, trailer for fx_trailer and for
-  fx_hitch, which the trailer's own x balance carries).
+  fx_hitch, which the trailer's own x balance carries);
+- vertical force of every wheel end: max ≤ 5 %, RMS ≤ 2 % of its static load.
 Where a target is not met yet, the case is an expected failure (strict: it turns red
 the day it passes, so the mark cannot outlive the problem) with the measured figure.
 """
@@ -17,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from tyrewatch.evaluate import Run, replay, rms, summary
+from tyrewatch.evaluate import WHEELS, Run, replay, rms, summary
 from tyrewatch.sim.scenarios import SCENARIOS
 
 pytestmark = pytest.mark.slow
@@ -71,6 +72,23 @@ def test_longitudinal_force_target(runs, name, force):
     weight = r.config[UNIT[force]]["mass"] * G
     assert summary(r)[force][0] <= 15.0 or rms(r.errors(force)) <= 0.01 * weight, (
         summary(r)[force], rms(r.errors(force)), 0.01 * weight)
+
+
+@pytest.mark.parametrize("name", [
+    pytest.param(n, marks=pytest.mark.xfail(strict=True, reason=(
+        "11-18 % RMS of static on every wheel: the axles' wheel-hop inertia at 10-12 Hz is "
+        "not in the bellow pressure (docs/vertical.md)"))) if n == "straight_rough" else n
+    for n in sorted(SCENARIOS)])
+def test_vertical_force_target(runs, name):
+    """The whole estimator, as replay runs it (observer lateral forces, sampled bellows,
+    the damper term from the config's [[axle]] damper keys): every wheel end's vertical
+    force after 2 s within 5 % (max) and 2 % (RMS) of its static load."""
+    r = runs(name)
+    assert r.config["axle"][0].get("spring_rate"), "the bundled trucks give their dampers"
+    s = summary(r)
+    bad = [f"{w}: RMS {s['fz_' + w][0]:.2f} %, max {s['fz_' + w][1]:.2f} %" for w in WHEELS
+           if s["fz_" + w][0] > 2.0 or s["fz_" + w][1] > 5.0]
+    assert not bad, "; ".join(bad)
 
 
 @pytest.mark.parametrize("name", sorted(SCENARIOS))

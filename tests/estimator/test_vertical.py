@@ -179,7 +179,12 @@ def test_from_axle_takes_the_config_axle_tables():
     axles = [SimpleNamespace(**a) for a in cfg["axle"]]
     arr = AxleArrays.from_config(axles, cfg["tractor"]["wheel_radius"], cfg["trailer"]["wheel_radius"])
     assert [a.name for a in arr.axles] == list(v.AXLE_NAMES)
-    assert not arr.has_damper  # the config has no damper data: compensation off
+    assert arr.has_damper  # the bundled trucks give spring_rate and damper rates
+    assert arr.axles[2].damper_time_constant == (2.5e4 / 9.0e5, 5.0e4 / 9.0e5)
+    bare = [SimpleNamespace(**{k: x for k, x in a.items()
+                               if k not in ("spring_rate", "damper_bump", "damper_rebound")})
+            for a in cfg["axle"]]
+    assert not AxleArrays.from_config(bare, 0.5, 0.5).has_damper  # without them: compensation off
     assert arr.area[0] == pytest.approx(cfg["axle"][0]["bellow_area"])
     with pytest.raises(ValueError):
         AxleArrays(arr.axles[:4])

@@ -20,6 +20,7 @@ from tyrewatch.sim.output import ESTIMATE_NAMES, read_truth_csv
 from tyrewatch.sim.run import DT, simulate
 from tyrewatch.sim.scenarios import SCENARIOS
 from tyrewatch.sim.sensors import EPOCH_NS, LATENCY, encode_frames
+from tyrewatch.sim.vehicle import default_truck
 
 # Transcribed from INTERFACE.md section 1 (cycle in s, the bundled scenarios' rates for
 # EBC3 and ASC4) and from J1939-71's default priorities; the sender's source address is
@@ -207,6 +208,9 @@ INTERFACE_KEYS = {
     "axle": {"name", "unit", "position", "mass", "roll_inertia", "track", "spring_track",
              "bellow_area", "brake_gain"},
 }
+# tyrewatch's optional [[axle]] keys (config.AXLE_DAMPER_LIMITS, docs/vertical.md): the
+# simulator gives its trucks' dampers so that the estimator's damper term is on.
+DAMPER_KEYS = {"spring_rate", "damper_bump", "damper_rebound"}
 
 
 @pytest.mark.parametrize("scenario", sorted(SCENARIOS))
@@ -220,8 +224,10 @@ def test_bundled_config_is_what_the_simulator_drives(scenario):
     assert set(cfg["tractor"]) == INTERFACE_KEYS["tractor"]
     assert set(cfg["trailer"]) == INTERFACE_KEYS["trailer"]
     assert [a["name"] for a in cfg["axle"]] == ["front", "rear", "trailer1", "trailer2", "trailer3"]
-    for axle in cfg["axle"]:
-        assert set(axle) == INTERFACE_KEYS["axle"]
+    truck = default_truck(SCENARIOS[scenario].payload)
+    for axle, spec in zip(cfg["axle"], truck.axles, strict=True):
+        assert set(axle) == INTERFACE_KEYS["axle"] | DAMPER_KEYS
+        assert [axle[k] for k in sorted(DAMPER_KEYS)] == [getattr(spec, k) for k in sorted(DAMPER_KEYS)]
     tr = cfg["tractor"]
     wheelbase = tr["cog_to_front_axle"] + tr["cog_to_rear_axle"]
     positions = {a["name"]: a["position"] for a in cfg["axle"]}

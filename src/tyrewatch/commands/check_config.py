@@ -81,6 +81,28 @@ def summary(config: Config) -> list[str]:
     total = sum(loads.axle.values())
     lines.append(f"  sum of the static axle loads {total / 1000:.1f} kN "
                  f"= {total / 9.81:.0f} kg × g (gross {gross:.0f} kg)")
+    lines += _dampers(config)
+    return lines
+
+
+def _dampers(config: Config) -> list[str]:
+    """Which axles' vertical forces include the dampers' force (docs/vertical.md)."""
+    head = "  dampers    "
+    given = [a for a in config.axles if a.spring_rate is not None]
+    if not given:
+        return [head + "not given: the vertical forces leave the dampers' force out (docs/vertical.md)"]
+    parts = [f"{a.name}: {(a.spring_rate or 0) / 1000:g} kN/m, {(a.damper_bump or 0) / 1000:g}/"
+             f"{(a.damper_rebound or 0) / 1000:g} kN s/m" for a in given]
+    missing = [a.name for a in config.axles if a.spring_rate is None]
+    if missing:
+        parts.append(f"not given for {', '.join(missing)}")
+    lines = [head + "spring rate, bump/rebound per side:"]
+    for part in parts:  # whole items per line, so a figure is never split from its unit
+        if len(lines[-1]) + len(part) + 2 > 100:
+            lines[-1] += ";"
+            lines.append(" " * len(head) + part)
+        else:
+            lines[-1] += ("; " if lines[-1].endswith("m") else " ") + part
     return lines
 
 

@@ -67,6 +67,11 @@ class AxleParams:
     spring_track: float
     bellow_area: float
     brake_gain: float
+    # Optional [[axle]] keys (config.AXLE_DAMPER_LIMITS): with all three the vertical
+    # forces add the dampers' force (vertical.AxleGeometry.from_axle reads them).
+    spring_rate: float | None = None
+    damper_bump: float | None = None
+    damper_rebound: float | None = None
 
 
 _XYZ = tuple[float, float, float]
@@ -116,12 +121,17 @@ class EstimatorParams:
         def val(obj: Any, key: str) -> Any:
             return obj[key] if isinstance(obj, Mapping) else getattr(obj, key)
 
+        def optional(obj: Any, key: str) -> float | None:
+            v = obj.get(key) if isinstance(obj, Mapping) else getattr(obj, key, None)
+            return None if v is None else float(v)
+
         axles = tuple(
             AxleParams(str(val(a, "name")), 0 if val(a, "unit") == "tractor" else 1,
                        float(val(a, "position")),
                        float(val(a, "mass")), float(val(a, "roll_inertia")), float(val(a, "track")),
                        float(val(a, "spring_track")), float(val(a, "bellow_area")),
-                       float(val(a, "brake_gain")))
+                       float(val(a, "brake_gain")), optional(a, "spring_rate"),
+                       optional(a, "damper_bump"), optional(a, "damper_rebound"))
             for a in axles_raw
         )
         return cls(
@@ -202,7 +212,7 @@ class Estimator:
         self._implausible_since: float | None = None
         self._rollover_level = 0
         # Step 3: the ten wheel loads from the bellows (slip-based trailer split; the
-        # damper term needs damper data the config does not carry, so it is off).
+        # damper term on the axles whose config gives spring_rate and damper rates).
         self.vertical = VerticalForces(AxleArrays.from_config(p.axles, rp.rw, rp.rwt),
                                        split="slip", monitor=RolloverMonitor(),
                                        cornering_coefficient=p.cornering_coefficient)

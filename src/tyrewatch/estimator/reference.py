@@ -316,7 +316,7 @@ class ReferenceEstimator:
         self._implausible_since: float | None = None
         self._rollover_level = 0
         # Step 3: the ten wheel loads from the bellows (slip-based trailer split; the
-        # damper term needs damper data the config does not carry, so it is off).
+        # damper term on the axles whose config gives spring_rate and damper rates).
         self.vertical = VerticalForces(AxleArrays.from_config(p.axles, rp.rw, rp.rwt),
                                        split="slip", monitor=RolloverMonitor(),
                                        cornering_coefficient=p.cornering_coefficient)

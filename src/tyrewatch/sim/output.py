@@ -194,6 +194,9 @@ def vehicle_toml(truck: Truck, title: str) -> str:
             f"spring_track = {_f(a.spring_track)}",
             f"bellow_area = {_f(a.bellow_area)}",
             f"brake_gain = {_f(a.brake_gain, 3)}",
+            f"spring_rate = {_f(a.spring_rate, 1)}",
+            f"damper_bump = {_f(a.damper_bump, 1)}",
+            f"damper_rebound = {_f(a.damper_rebound, 1)}",
         ]
     return "\n".join(lines) + "\n"
 
