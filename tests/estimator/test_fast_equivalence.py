@@ -218,14 +218,22 @@ def test_square_observers_track_the_dense_ones(rigid, dense, square):
 
 
 # --------------------------------------------------------------------------- wheel loads
-def test_wheel_loads_equal_the_array_step(cfg):
+@pytest.mark.parametrize("dampers", [True, False], ids=["dampers", "no-dampers"])
+def test_wheel_loads_equal_the_array_step(cfg, dampers):
     """``VerticalForces.wheel_loads`` against ``step`` on the same bellow history, an
-    axle gone stale (NaN) included; identical rollover levels."""
+    axle gone stale (NaN) and a rough stretch (the damper term faded out) included;
+    identical rollover levels. With the config's damper keys and without them."""
+    if not dampers:
+        cfg = {**cfg, "axle": [{k: v for k, v in a.items()
+                                if k not in ("spring_rate", "damper_bump", "damper_rebound")}
+                               for a in cfg["axle"]]}
     p = EstimatorParams.from_config(cfg)
     axles = AxleArrays.from_config(p.axles, p.rigid.rw, p.rigid.rwt)
+    assert axles.has_damper is dampers
     a, b = VerticalForces(axles), VerticalForces(axles)
     rng = np.random.default_rng(2)
     t = 0.0
+    faded = False
     for k in range(600):
         t += 0.01
         if k % 2 == 0:
@@ -233,7 +241,9 @@ def test_wheel_loads_equal_the_array_step(cfg):
                 if axle_set == (2, 3) and 300 <= k < 340:
                     continue  # TRLR_SUSP1 missing: those wheel loads go NaN
                 swing = 150e3 * math.sin(0.02 * k)
-                press = [base + (swing if j % 2 else -swing) + rng.normal(0, 1.5e3)
+                # 400-500: wheel hop in the pressures, the rough-road gate's fade
+                noise = 12e3 if 400 <= k < 500 else 1.5e3
+                press = [base + (swing if j % 2 else -swing) + rng.normal(0, noise)
                          for j in range(2 * len(axle_set))]
                 a.on_bellows(t, axle_set, press)
                 b.on_bellows(t, axle_set, press)
@@ -241,10 +251,12 @@ def test_wheel_loads_equal_the_array_step(cfg):
                   30e3 * math.sin(0.02 * k), 60e3 * math.sin(0.02 * k), 0.1 * math.sin(0.02 * k), 16.0)
         fz, ltr, level = a.wheel_loads(t, *forces)
         ref = b.step(t, *forces)
+        faded = faded or any(ref.rough)
         _close(np.nan_to_num(fz, nan=-1.0), np.nan_to_num(ref.fz, nan=-1.0))
         assert np.array_equal(np.isnan(fz), np.isnan(ref.fz))
         np.testing.assert_allclose(ltr, ref.ltr, rtol=0, atol=1e-14)
         assert level == ref.rollover
+    assert faded  # the rough-road fade was exercised, not only the plain damper term
 
 
 # --------------------------------------------------------------------------- a replayed drive

@@ -171,6 +171,8 @@ class AxleArrays:
             (float(ks[2 * i, 2 * i]), float(ks[2 * i, 2 * i + 1]), float(ky[2 * i, i]),
              float(ky[2 * i + 1, i]), float(self.fz_unsprung[2 * i])) for i in range(N_AXLES)]
         self.area_list = self.area.tolist()
+        self.tau_bump_list = self.tau_bump.tolist()
+        self.tau_rebound_list = self.tau_rebound.tolist()
         self.unit_list = self.unit.tolist()
         self.side = np.tile([1.0, -1.0], N_AXLES)
         self.unit_of_wheel = np.repeat(self.unit, 2)
@@ -630,8 +632,15 @@ class BellowPressureFilter:
         sample yet or whose last sample is older than ``max_gap``. The pressure rate is the
         stroke rate mapped back, ṗ = ṡ·(p_abs/p0)^(1+1/n).
         """
+        p, dp, ride = self.evaluate_lists(t)
+        return np.array(p), np.array(dp), np.array(ride)
+
+    def evaluate_lists(self, t: float) -> tuple[list[float], list[float], list[float]]:
+        """``evaluate`` in plain floats."""
         n = POLYTROPIC
-        p, dp, ride = [], [], []
+        p: list[float] = []
+        dp: list[float] = []
+        ride: list[float] = []
         for i in range(N_AXLES):
             age = t - self.t[i]
             pr = self.p_ride[i]
@@ -648,7 +657,7 @@ class BellowPressureFilter:
                 pa = p0 * max(1.0 - sv / (n * p0), 1e-3) ** (-n)  # pressure_from_stroke
                 p.append(pa - P_ATM)
                 dp.append((s1 + h * s2) * (pa / p0) ** (1.0 + 1.0 / n))
-        return np.array(p), np.array(dp), np.array(ride)
+        return p, dp, ride
 
 
 # ----------------------------------------------------------------------------- rollover
@@ -793,19 +802,47 @@ class VerticalForces:
                     fy_trailer: float, yaw_rate_trailer: float = 0.0, speed: float = math.nan,
                     ) -> tuple[list[float], tuple[float, float], int]:
         """What the estimator needs of :meth:`step`, in plain floats: (the ten fz, both
-        LTRs, the rollover level). The same equations; with dampers (or another split
-        than "slip") it is ``step`` itself."""
-        if self.damper or self.split != "slip":
+        LTRs, the rollover level). The same equations; with another split than "slip" it
+        is ``step`` itself."""
+        if self.split != "slip":
             v = self.step(t, fx_front, fy_front, delta, fy_rear, fy_trailer, yaw_rate_trailer, speed)
             return v.fz.tolist(), v.ltr, v.rollover
         ax = self.axles
-        fs = [p * a for p, a in zip(self.filter.pressures(t), ax.area_list, strict=True)]  # suspension_force
+        if self.damper:
+            fs = self._spring_and_damper_forces(t)
+        else:
+            fs = [p * a for p, a in zip(self.filter.pressures(t), ax.area_list, strict=True)]
         loads = [fs[2 * i] + fs[2 * i + 1] + ax.mass_list[i] * G for i in ax.trailer_list]  # eq. 16
         trailer = split_by_slip(fy_trailer, loads, ax.trailer_positions, yaw_rate_trailer, speed,
                                 self.cornering_coefficient)
         fy = [front_axle_lateral_force(fx_front, fy_front, delta), fy_rear, *trailer]
         fz, ltr = wheel_loads_and_ltr(ax, fs, fy)
         return fz, ltr, self.monitor.update(t, *ltr)
+
+
+    def _spring_and_damper_forces(self, t: float) -> list[float]:
+        """``step``'s suspension forces with the damper term (``suspension_force`` +
+        ``damper_force_from_pressure_rate``, faded out on a rough road), in plain floats:
+        the same operations in the same order."""
+        ax = self.axles
+        p, dp, p_ride = self.filter.evaluate_lists(t)
+        roughness = self.filter.roughness()
+        lo, hi = self.rough_threshold
+        fade = [min(max((hi - x) / (hi - lo), 0.0), 1.0) for x in roughness] \
+            if any(x > lo for x in roughness) else None
+        exponent = 1.0 + 1.0 / POLYTROPIC
+        floor = 0.1 * P_ATM
+        fs = []
+        for k, (pk, rate, ride, area, bump, rebound) in enumerate(zip(
+                p, dp, p_ride, ax.area_list, ax.tau_bump_list,
+                ax.tau_rebound_list, strict=True)):
+            p_abs = pk + P_ATM
+            p_abs = floor if p_abs < floor else p_abs  # NaN stays NaN, as np.maximum
+            damp = (bump if rate > 0.0 else rebound) * area * rate * ((ride + P_ATM) / p_abs) ** exponent
+            if fade is not None:
+                damp = damp * fade[k // 2]
+            fs.append(pk * area + damp)
+        return fs
 
 
 def wheel_loads_and_ltr(axles: AxleArrays, fs: Sequence[float], fy_axle: Sequence[float]
