@@ -34,6 +34,7 @@ from hypothesis import strategies as st
 from tyrewatch.config import Config, load_config
 from tyrewatch.estimator.core import Estimator, EstimatorParams
 from tyrewatch.estimator.inputs import InputState
+from tyrewatch.estimator.plausibility import Plausibility
 from tyrewatch.estimator.vertical import BellowPressureFilter
 from tyrewatch.j1939.codec import (
     INPUT_GROUPS,
@@ -371,7 +372,11 @@ def test_handle_matches_inputmap(estimators: tuple[Estimator, Estimator],
         est.inputs = InputState()
         est.vertical.filter = BellowPressureFilter()
         est._bellow_queue = []
-        est.checks.accept = lambda t, g, v: True  # plausibility's gate: not this test's
+        # Fresh checks too: each example starts its clock at T0 again, which the previous
+        # example's frames would make "back in time" (a new object rather than a patched
+        # method, which a mypyc-compiled Plausibility would refuse).
+        rp = est.p.rigid
+        est.checks = Plausibility(est.p.axles, rp.rw, rp.rwt, rp.steering_ratio, est._loads)
     t = T0
     for dt, group, values in steps:
         t += dt

@@ -79,7 +79,9 @@ class AxleGeometry:
     """
 
     name: str
-    unit: str  # "tractor" | "trailer"
+    # "tractor" | "trailer" (0 and 1 are accepted and made those: the annotation says so,
+    # because a mypyc-compiled dataclass enforces it at construction).
+    unit: str | int
     position: float  # m ahead (+) / behind (−) of its unit's CoG
     mass: float  # kg, unsprung
     roll_inertia: float  # kg m², about its roll axis
