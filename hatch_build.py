@@ -6,7 +6,7 @@
 The estimator's modules are plain, fully annotated Python (numbers in, numbers out), which
 mypyc turns into C extension modules that CPython imports ahead of the ``.py`` files
 shipped beside them. The outputs are the same to the bit (tests/test_compiled.py) and a
-cycle costs about a third (docs/performance.md § 2.1). The compile takes a minute or
+cycle costs 2.3× less (docs/performance.md § 2.1). The compile takes a minute or
 two. It runs on a copy of the sources in a temporary folder, so the checkout is never
 left with extension modules in it that an editable install would import instead of the
 code being edited. Editable installs stay pure Python.
