@@ -277,6 +277,43 @@ def test_identical_calls_give_byte_identical_files(tmp_path: Path):
     assert run("c", 1) != a
 
 
+def test_the_chunk_index_held_for_the_summary_costs_little_memory_per_chunk(tmp_path: Path):
+    """An unsegmented log holds its chunk index until it closes: one chunk per second of
+    log is 3 600 an hour. Kept as ChunkIndex objects that was ≈ 1.2 kB a chunk (+3-4 MB
+    per hour of replay, docs/performance.md § 3); as the summary's records it is the
+    records' ≈ 100 bytes. Two logs get the same 1 000 forces() calls, one with a chunk
+    per call (1.1 s apart) and one with 10 chunks (10 ms apart), so that what the calls
+    themselves leave behind (the interpreter's free lists) cancels. Measured: 98 bytes a
+    chunk as records, 545 as objects (with this test's one channel a chunk; the daemon
+    has five). The bound, 300 bytes, leaves room for the buffer's growth steps."""
+    import tracemalloc
+
+    values = dict.fromkeys(OUTPUT_NAMES, 1.0)
+
+    def held(name: str, step_ns: int) -> tuple[int, int]:
+        with EstimateLog(tmp_path / name, metadata=META) as log:
+            for k in range(50):
+                log.forces(T0 + k * step_ns, values, "valid")
+            tracemalloc.start()
+            try:
+                before = tracemalloc.take_snapshot()
+                for k in range(50, 1050):
+                    log.forces(T0 + k * step_ns, values, "valid")
+                after = tracemalloc.take_snapshot()
+            finally:
+                tracemalloc.stop()
+        with open(tmp_path / name, "rb") as f:
+            summary = make_reader(f).get_summary()
+        assert summary is not None
+        return sum(s.size_diff for s in after.compare_to(before, "filename")), len(summary.chunk_indexes)
+
+    many, n_many = held("many.mcap", 1_100_000_000)
+    few, n_few = held("few.mcap", 10_000_000)
+    assert n_many == 1050 and n_few <= 12
+    per_chunk = (many - few) / (n_many - n_few)
+    assert per_chunk < 300, f"{per_chunk:.0f} bytes held per chunk"
+
+
 # ----------------------------------------------------------------------------- files
 def test_rotation_makes_complete_segments_without_losing_or_repeating_a_message(tmp_path: Path):
     path = tmp_path / "drive.mcap"

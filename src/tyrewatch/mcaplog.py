@@ -381,7 +381,12 @@ class EstimateLog:
         self._buf: bytearray | None = None
         self._index: list[list[int]] = []
         self._offset = 0
-        self._chunk_indexes: list[ChunkIndex] = []
+        # The segment's chunk index, kept as the records the summary will hold (≈ 120 bytes
+        # a chunk): as ChunkIndex objects it was ≈ 1.2 kB each, 3-4 MB for every hour of
+        # one-second chunks, which made a long replay's or an unsegmented daemon's memory
+        # grow (docs/performance.md § 3).
+        self._chunk_index = bytearray()
+        self._chunk_count = 0
         self._metadata_index: MetadataIndex | None = None
         self._counts = [0] * (len(TOPICS) + 1)
         self._span: tuple[int, int] | None = None
@@ -565,7 +570,8 @@ class EstimateLog:
         self._offset = len(_MAGIC) + len(head) + len(meta_bytes)
         self._metadata_index = MetadataIndex(offset=len(_MAGIC) + len(head), length=len(meta_bytes),
                                              name=METADATA_NAME)
-        self._chunk_indexes = []
+        self._chunk_index = bytearray()
+        self._chunk_count = 0
         self._counts = [0] * (len(TOPICS) + 1)
         self._span = None
         self._new_chunk()
@@ -608,11 +614,12 @@ class EstimateLog:
         except OSError as exc:
             self._fault(exc, t, self._paths[-1])
             return False
-        self._chunk_indexes.append(ChunkIndex(
+        self._chunk_index += _records(ChunkIndex(
             message_start_time=start, message_end_time=end, chunk_start_offset=self._offset,
             chunk_length=len(chunk), message_index_offsets=offsets,
             message_index_length=at - self._offset - len(chunk), compression="zstd",
             compressed_size=len(compressed), uncompressed_size=len(raw)))
+        self._chunk_count += 1
         self._offset = at
         for ch, e in entries:
             self._counts[ch] += len(e) // 2
@@ -636,11 +643,11 @@ class EstimateLog:
             (Opcode.STATISTICS, _records(Statistics(
                 message_count=sum(self._counts), schema_count=len(_SCHEMAS),
                 channel_count=len(_CHANNELS), attachment_count=0, metadata_count=1,
-                chunk_count=len(self._chunk_indexes),
+                chunk_count=self._chunk_count,
                 message_start_time=self._span[0] if self._span else 0,
                 message_end_time=self._span[1] if self._span else 0,
                 channel_message_counts={ch: n for ch, n in enumerate(self._counts) if n}))),
-            (Opcode.CHUNK_INDEX, _records(*self._chunk_indexes)),
+            (Opcode.CHUNK_INDEX, bytes(self._chunk_index)),
             (Opcode.METADATA_INDEX, _records(self._metadata_index)),
         ]
         summary = bytearray()
