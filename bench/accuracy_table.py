@@ -20,6 +20,7 @@ import numpy as np
 
 from tyrewatch.cli import main as cli
 from tyrewatch.evaluate import replay, summary
+from tyrewatch.sim.bundle import is_current
 from tyrewatch.sim.scenarios import SCENARIOS
 
 METHODS = ("super_twisting", "smo", "kalman", "least_squares")
@@ -37,7 +38,7 @@ def main() -> None:
     args = ap.parse_args()
     for name in args.scenarios:
         folder = args.out / name
-        if not (folder / "drive.log").exists():
+        if not is_current(folder, name):  # missing, or simulated for another truck description
             cli(["simulate", name, "--out", str(folder), "--quiet"])
         print(f"\n## {name}\n")
         print("| method | valid % | µs/cycle | " + " | ".join(

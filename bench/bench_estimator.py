@@ -39,6 +39,7 @@ from tyrewatch.cli import main as cli
 from tyrewatch.estimator.core import Estimator, EstimatorParams
 from tyrewatch.estimator.reference import ReferenceEstimator
 from tyrewatch.j1939.codec import InputDecoder
+from tyrewatch.sim.bundle import is_current
 
 WARMUP = 100  # cycles dropped at the start of every run
 CYCLE = 0.01  # s
@@ -102,7 +103,7 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=Path("out/bench"))
     args = ap.parse_args()
     folder = args.out / args.scenario
-    if not (folder / "drive.log").exists():
+    if not is_current(folder, args.scenario):  # missing, or simulated for another truck description
         cli(["simulate", args.scenario, "--out", str(folder), "--quiet"])
     cfg = tomllib.loads((folder / "vehicle.toml").read_text())
     cycles = cycles_of(list(can.LogReader(str(folder / "drive.log"))), args.cycles + WARMUP)

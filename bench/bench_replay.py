@@ -53,6 +53,7 @@ from tyrewatch.config import Config, load_config
 from tyrewatch.logs import open_log
 from tyrewatch.mcaplog import EstimateLog
 from tyrewatch.pipeline import Pipeline, replay_frames
+from tyrewatch.sim.bundle import is_current
 from tyrewatch.summary import Summary
 
 SCENARIOS = ("dlc", "brake_turn", "step_steer", "sine_sweep", "straight_rough")
@@ -74,7 +75,7 @@ def scenario(name: str, cache: Path) -> Path:
     interrupted mid-simulation never leaves a half-written cache behind, and the
     simulator's memory never counts in this process's figures."""
     folder = cache / name
-    if (folder / "drive.log").exists() and (folder / "vehicle.toml").exists():
+    if is_current(folder, name):  # else missing, or simulated for another truck description
         return folder
     cache.mkdir(parents=True, exist_ok=True)
     partial = cache / f"{name}.partial"

@@ -65,8 +65,9 @@ def _stamp_us(line: str) -> int:
 
 
 def long_log(source: Path, minutes: float, out: Path) -> Path:
-    """``source`` repeated to ``minutes`` of log (made once; kept when it exists)."""
-    if out.exists():
+    """``source`` repeated to ``minutes`` of log (made once; kept while it is newer than
+    ``source``, which ``scenario`` re-simulates when the truck's description changed)."""
+    if out.exists() and out.stat().st_mtime >= source.stat().st_mtime:
         return out
     lines = [ln for ln in source.read_text().splitlines() if ln.startswith("(")]
     stamps = [_stamp_us(ln) for ln in lines]

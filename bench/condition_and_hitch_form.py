@@ -23,6 +23,7 @@ import numpy as np
 from tyrewatch.cli import main as cli
 from tyrewatch.estimator import dynamics as dyn
 from tyrewatch.estimator.observer import row_scale
+from tyrewatch.sim.bundle import is_current
 from tyrewatch.sim.output import read_truth_csv
 from tyrewatch.sim.scenarios import SCENARIOS
 
@@ -38,7 +39,7 @@ def main() -> None:
     print("|---|---|---|---|---|---|---|")
     for name in sorted(SCENARIOS):
         folder = args.out / name
-        if not (folder / "drive.log").exists():
+        if not is_current(folder, name):  # missing, or simulated for another truck description
             cli(["simulate", name, "--out", str(folder), "--quiet"])
         cfg = tomllib.loads((folder / "vehicle.toml").read_text())
         p = dyn.RigidParams.from_config(cfg["tractor"], cfg["trailer"])

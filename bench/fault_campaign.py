@@ -543,6 +543,7 @@ def table(results: list[Result], scenarios: Sequence[str], detail: str = "dlc") 
 
 def main(argv: list[str] | None = None) -> int:
     from tyrewatch.cli import main as cli
+    from tyrewatch.sim.bundle import is_current
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=Path("out/accuracy"))
@@ -560,7 +561,7 @@ def main(argv: list[str] | None = None) -> int:
     results = []
     for name in args.scenarios:
         folder = args.out / name
-        if not (folder / "drive.log").exists():
+        if not is_current(folder, name):  # missing, or simulated for another truck description
             cli(["simulate", name, "--out", str(folder), "--quiet"])
         sc = load_scenario(folder, name)
         for fault in cases:

@@ -237,6 +237,29 @@ def test_bundled_config_is_what_the_simulator_drives(scenario):
         -cfg["trailer"]["cog_to_axle_group"], abs=1e-3)
 
 
+def test_a_simulated_folder_is_current_only_for_the_present_truck(dlc, tmp_path):
+    """The benches reuse simulated folders (``sim.bundle.is_current``): one whose
+    vehicle.toml the simulator would no longer write, or without its drive, is simulated
+    again instead of giving a past truck's figures."""
+    import shutil
+
+    from tyrewatch.sim.bundle import is_current
+
+    assert is_current(dlc, "dlc")
+    assert not is_current(dlc, "brake_turn")  # another scenario's truck (its payload)
+    copy = tmp_path / "dlc"
+    shutil.copytree(dlc, copy)
+    text = (copy / "vehicle.toml").read_text()
+    (copy / "vehicle.toml").write_text("\n".join(line for line in text.splitlines()
+                                                 if not line.startswith("damper_")) + "\n")
+    assert not is_current(copy, "dlc")  # simulated before the damper keys
+    (copy / "vehicle.toml").write_text(text)
+    assert is_current(copy, "dlc")
+    (copy / "drive.log").unlink()
+    assert not is_current(copy, "dlc")
+    assert not is_current(tmp_path / "nothing", "dlc")
+
+
 def test_vehicle_toml_is_the_bundled_config(dlc):
     assert (dlc / "vehicle.toml").read_text() == (data_dir("config") / "dlc.toml").read_text()
 

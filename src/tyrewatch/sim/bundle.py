@@ -20,6 +20,18 @@ def bundled_configs() -> dict[str, str]:
     return {name: scenario_vehicle_toml(s, default_truck(s.payload)) for name, s in SCENARIOS.items()}
 
 
+def is_current(folder: Path, scenario: str) -> bool:
+    """Whether ``folder`` holds a ``tyrewatch simulate scenario`` run of the simulator's
+    present truck: its ``drive.log`` exists and its ``vehicle.toml`` is what the simulator
+    writes now. The benches reuse simulated folders; one made before the truck's
+    description changed (new config keys, other values) would give the old figures."""
+    try:
+        text = (folder / "vehicle.toml").read_text(encoding="utf-8")
+    except OSError:
+        return False
+    return (folder / "drive.log").exists() and text == bundled_configs().get(scenario)
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     folder = Path(argv[0]) if argv else Path(__file__).resolve().parents[3] / "config"
