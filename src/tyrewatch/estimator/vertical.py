@@ -20,8 +20,9 @@ What the bellow pressure does not see, and what is done about it:
 - the damper force: from the rate of the air spring's stroke, which its pressure gives
   (polytropic gas law; ``normalised_stroke``, ``damper_force_from_pressure_rate``),
   filtered between the 20 ms samples by ``BellowPressureFilter``; needs each axle's
-  damper-to-spring ratio c/k, which the config does not carry
-  (``AxleGeometry.damper_time_constant``; None = no compensation). Faded out on a rough
+  damper-to-spring ratio c/k, from the optional [[axle]] keys ``spring_rate``,
+  ``damper_bump`` and ``damper_rebound`` (``AxleGeometry.damper_time_constant``; None =
+  no compensation). Faded out on a rough
   road, where it does harm (``VerticalForces``);
 - the axle's hop and roll accelerations (a_hop, φ̈a): not measured; optional inputs,
   zero by default. They are what limits the wheel loads on a rough road
@@ -74,8 +75,8 @@ class AxleGeometry:
     ``wheel_radius`` is the roll-centre height: the config has no roll-centre key and the
     bundled trucks have their roll centres at hub height. ``damper_time_constant`` =
     (bump, rebound) damper coefficient per side divided by the air spring's rate per side
-    at ride height, s; not a config key (see docs/vertical.md), None switches the damper
-    compensation off for this axle.
+    at ride height, s, from the optional [[axle]] keys (``from_axle``); None switches the
+    damper compensation off for this axle.
     """
 
     name: str
