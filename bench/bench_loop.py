@@ -543,6 +543,12 @@ def main() -> None:
                     help="profile 60 simulated s of the loop, print the N costliest functions")
     ap.add_argument("--cache", type=Path, default=DEFAULT_CACHE, help="simulated scenarios (reused)")
     args = ap.parse_args()
+    import tyrewatch.estimator.core as core
+
+    if args.breakdown and not core.__file__.endswith(".py"):
+        # It times each part by replacing the part's methods on its instance, which the
+        # compiled estimator's native classes do not allow.
+        ap.error(f"--breakdown needs the interpreted estimator; this one is compiled ({core.__file__})")
     seconds = 6.0 if args.quick else args.seconds
     minutes = 2.0 if args.quick else args.soak_minutes
     mcap_modes = [m == "on" for m in (args.mcap or ("on" if args.quick else "on,off")).split(",")]
