@@ -8,6 +8,7 @@ this checkout. Without the variable the wheel is pure Python. The build takes 1-
 
 from __future__ import annotations
 
+import ast
 import os
 import subprocess
 import sys
@@ -17,8 +18,19 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).parents[1]
-MODULES = ("core", "differentiator", "dynamics", "filters", "inputs", "observer",
-           "plausibility", "roll", "validity", "vertical")
+
+
+def _hook_modules() -> tuple[str, ...]:
+    """hatch_build.MODULES, read without importing the hook (hatchling is a build
+    dependency, not installed in the test environment)."""
+    tree = ast.parse((ROOT / "hatch_build.py").read_text(encoding="utf-8"))
+    for node in tree.body:
+        if isinstance(node, ast.Assign) and any(getattr(t, "id", None) == "MODULES" for t in node.targets):
+            return tuple(ast.literal_eval(node.value))
+    raise AssertionError("hatch_build.py has no MODULES")
+
+
+MODULES = _hook_modules()
 
 pytestmark = pytest.mark.slow
 

@@ -96,14 +96,15 @@ def _dampers(config: Config) -> list[str]:
     missing = [a.name for a in config.axles if a.spring_rate is None]
     if missing:
         parts.append(f"not given for {', '.join(missing)}")
-    lines = [head + "spring rate, bump/rebound per side:"]
-    for part in parts:  # whole items per line, so a figure is never split from its unit
-        if len(lines[-1]) + len(part) + 2 > 100:
-            lines[-1] += ";"
-            lines.append(" " * len(head) + part)
-        else:
-            lines[-1] += ("; " if lines[-1].endswith("m") else " ") + part
-    return lines
+    # Whole items per line, so that a figure is never split from its unit.
+    lines, line = [], head + "spring rate, bump/rebound per side:"
+    for k, part in enumerate(parts):
+        sep = " " if k == 0 else "; "
+        if len(line) + len(sep) + len(part) > 100:
+            lines.append(line + sep.rstrip())
+            line, sep = " " * len(head), ""
+        line += sep + part
+    return [*lines, line]
 
 
 def _estimator(config: Config) -> str:

@@ -22,7 +22,6 @@ from typing import TYPE_CHECKING
 from tyrewatch.commands import load_config_or_usage, with_progress
 
 if TYPE_CHECKING:
-
     from tyrewatch.config import Config
     from tyrewatch.diag.analysis import Report
 

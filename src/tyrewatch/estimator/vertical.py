@@ -772,13 +772,13 @@ class VerticalForces:
         ax = self.axles
         p, dp, p_ride = self.filter.evaluate(t)
         fs = suspension_force(p, ax.area)
-        rough = [x > self.rough_threshold[0] for x in self.filter.roughness()]
+        roughness = self.filter.roughness()
+        rough = [x > self.rough_threshold[0] for x in roughness]
         if self.damper:
             damp = damper_force_from_pressure_rate(dp, p, p_ride, ax.area, ax.tau_bump, ax.tau_rebound)
-            if any(rough):  # fade the damper term out on a rough road (docs/vertical.md)
-                lo, hi = self.rough_threshold
-                w = [min(max((hi - x) / (hi - lo), 0.0), 1.0) for x in self.filter.roughness()]
-                damp = damp * np.repeat(w, 2)
+            fade = self._damper_fade(roughness)
+            if fade is not None:
+                damp = damp * np.repeat(fade, 2)
             fs = fs + damp
         else:
             damp = np.zeros(N_WHEELS)
@@ -822,6 +822,14 @@ class VerticalForces:
         fz, ltr = wheel_loads_and_ltr(ax, fs, fy)
         return fz, ltr, self.monitor.update(t, *ltr)
 
+    def _damper_fade(self, roughness: Sequence[float]) -> list[float] | None:
+        """Per axle, the share of the damper term kept on a rough road (docs/vertical.md):
+        1 below ``rough_threshold``'s lower end, 0 above its upper end; None when no axle
+        is above the lower end (the whole term is kept)."""
+        lo, hi = self.rough_threshold
+        if not any(x > lo for x in roughness):
+            return None
+        return [min(max((hi - x) / (hi - lo), 0.0), 1.0) for x in roughness]
 
     def _spring_and_damper_forces(self, t: float) -> list[float]:
         """``step``'s suspension forces with the damper term (``suspension_force`` +
@@ -829,10 +837,7 @@ class VerticalForces:
         the same operations in the same order."""
         ax = self.axles
         p, dp, p_ride = self.filter.evaluate_lists(t)
-        roughness = self.filter.roughness()
-        lo, hi = self.rough_threshold
-        fade = [min(max((hi - x) / (hi - lo), 0.0), 1.0) for x in roughness] \
-            if any(x > lo for x in roughness) else None
+        fade = self._damper_fade(self.filter.roughness())
         exponent = 1.0 + 1.0 / POLYTROPIC
         floor = 0.1 * P_ATM
         fs = []
