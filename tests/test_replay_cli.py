@@ -201,6 +201,26 @@ def test_summary_reports_the_run(drive: Path, reference: Replay):
     assert f"/ {v / 1000:.1f} ({t:.2f})" in out[-1]
 
 
+def test_summary_says_where_the_road_was_rough(simulated: Callable[..., Path], reference: Replay, work: Path):
+    """The bellow pressures' roughness per axle (``/diagnostics``' bellow_roughness_*) is
+    above the rough-road gate (6 kPa) under every axle of straight_rough (ISO 8608 B/C,
+    15-80 kPa) and the summary says for how long: there the wheel loads miss the axles'
+    hop (docs/vertical.md). The smooth lane change (1.5-3.3 kPa) has no such line."""
+    assert not [s for s in reference.stdout if s.startswith("  rough road")]
+    folder = simulated("straight_rough")  # the accuracy tests' run, simulated once
+    r = replay(folder / "drive.log", folder / "vehicle.toml", work / "rough.csv")
+    assert r.code == 0, r.stderr
+    found = re.findall(r"(\w+) (\d+\.\d\d) \((\d+\.\d)\)", line(r.stdout, "rough road"))
+    rough = {axle: (seconds, percent) for axle, seconds, percent in found}
+    assert list(rough) == ["front", "rear", "trailer1", "trailer2", "trailer3"]
+    cycles = len(rows(r.csv))
+    for seconds, percent in rough.values():
+        assert float(percent) >= 95.0
+        # The same cycles twice: the % printed to 0.05 points, the seconds to 5 ms (0.02 points).
+        assert 100 * float(seconds) / (cycles * 0.01) == pytest.approx(float(percent), abs=0.07)
+    assert "miss the axles' hop" in r.stdout[r.stdout.index(line(r.stdout, "rough road")) + 1]
+
+
 def test_summary_counts_rejections_stale_time_and_sent_frames(drive: Path, work: Path, reference: Replay):
     lines = (drive / "drive.log").read_text().splitlines()
     t0 = stamp(lines[0])

@@ -127,6 +127,9 @@ class Pipeline:
         # our address is someone else's) only where the caller sends and reports each frame
         # with log_sent: a recording or a listener sees tyrewatch's own frames as received.
         self.imitation = ImitationGuard(address, strict=transmit and not log_outputs)
+        # Bound once: receive runs for every frame, and the two objects never change.
+        self._decode = self.decoder.decode
+        self._handle = self.estimator.handle
 
     def set_address(self, address: int | None) -> None:
         """Our source address changed (address claim): outputs go from it, and frames
@@ -146,7 +149,7 @@ class Pipeline:
         tyrewatch (:mod:`tyrewatch.j1939.imitation`) is logged and counted, never decoded."""
         self.frames_received += 1
         try:
-            t_ns = frame_time_ns(msg)
+            t_ns = round(msg.timestamp * 1e6) * 1000  # frame_time_ns, without its call
         except (ValueError, OverflowError, TypeError):  # NaN, ±inf, None: no time to apply it at
             t_ns = -1
         if not 0 <= t_ns < _MAX_TIME_NS:  # nor one an MCAP log time (u64 ns) can hold
@@ -166,9 +169,9 @@ class Pipeline:
             imitates = False
         if imitates:
             return
-        d = self.decoder.decode(msg)
+        d = self._decode(msg)
         if d is not None:
-            self.estimator.handle(d.timestamp, d.name, d.values)
+            self._handle(d.timestamp, d.name, d.values)
             if d.errors:
                 seen = self._errors.setdefault(d.name, {})
                 for signal in d.errors:

@@ -12,7 +12,7 @@ from collections import Counter
 from collections.abc import Mapping
 from dataclasses import dataclass
 
-from tyrewatch.estimator.core import Estimate, State
+from tyrewatch.estimator.core import ROUGH_ROAD_KPA, ROUGHNESS_NAMES, Estimate, State
 from tyrewatch.j1939.codec import STALE_BIT
 from tyrewatch.names import OUTPUT_NAMES
 
@@ -47,6 +47,8 @@ class Summary:
         self.states: Counter[State] = Counter()
         self.stale_cycles: dict[str, int] = dict.fromkeys(STALE_BIT, 0)
         self.peaks: dict[str, Peak] = {}
+        # Per axle, cycles with its bellows' roughness above the rough-road gate.
+        self.rough_cycles: dict[str, int] = dict.fromkeys(ROUGHNESS_NAMES, 0)
 
     def add(self, t_ns: int, estimate: Estimate) -> None:
         """One estimator cycle at ``t_ns``."""
@@ -60,6 +62,10 @@ class Summary:
             for group, bit in STALE_BIT.items():
                 if stale >> bit & 1:
                     self.stale_cycles[group] += 1
+        diagnostics = estimate.diagnostics
+        for name in ROUGHNESS_NAMES:
+            if diagnostics.get(name, 0.0) > ROUGH_ROAD_KPA:
+                self.rough_cycles[name] += 1
         peaks = self.peaks
         for name, value in estimate.values.items():
             if value is None or value != value:  # not valid, or NaN
@@ -87,7 +93,7 @@ class Summary:
         return (t_ns - (self.first_ns or 0)) / 1e9
 
     def lines(self) -> list[str]:
-        """The estimate part of the report: validity, stale inputs, peaks (≤ 12 lines)."""
+        """The estimate part of the report: validity, stale inputs, rough road, peaks (≤ 14 lines)."""
         if not self.cycles:
             return ["  estimator    no cycle ran"]
         others = ", ".join(f"{s.name.lower()} {100 * self.fraction(self.states[s]):.1f} %"
@@ -100,6 +106,14 @@ class Summary:
             out.append(f"  {label:<12} " + "  ".join(
                 f"{g} {self.stale_seconds(g):.2f} ({100 * self.fraction(self.stale_cycles[g]):.1f})"
                 for g in groups[i:i + _STALE_PER_LINE]))
+        rough = {n.removeprefix("bellow_roughness_"): c for n, c in self.rough_cycles.items() if c}
+        if rough:
+            # The wheel loads there miss the axles' hop, which no bellow pressure contains.
+            out.append("  rough road   s (%) " + "  ".join(
+                f"{axle} {c * self.period_ns / 1e9:.2f} ({100 * self.fraction(c):.1f})"
+                for axle, c in rough.items()))
+            out.append("               the wheel loads there miss the axles' hop, which the bellow pressures "
+                       "do not carry (docs/vertical.md)")
         ltr = [f"{n[4:]} {self._peak(n, 1.0, '.3f')}" for n in LTR_NAMES]
         out.append("  peak |LTR|   " + "   ".join(ltr))
         out.append("  peak forces  kN, the largest magnitude while valid (at s from the start)")

@@ -30,7 +30,14 @@ from tyrewatch.estimator.observer import (
 )
 from tyrewatch.estimator.plausibility import Plausibility
 from tyrewatch.estimator.roll import RollEstimator
-from tyrewatch.estimator.vertical import P_ATM, AxleArrays, RolloverMonitor, VerticalForces
+from tyrewatch.estimator.vertical import (
+    AXLE_NAMES,
+    P_ATM,
+    ROUGH_ROAD_PA,
+    AxleArrays,
+    RolloverMonitor,
+    VerticalForces,
+)
 from tyrewatch.names import OUTPUT_NAMES
 
 DIFF_TAU = 0.03  # s, the least-squares peer's derivative filter
@@ -583,6 +590,10 @@ class Estimator:
         d, o = self.restarts()
         out["differentiator_restarts"] = float(d)
         out["observer_restarts"] = float(o)
+        # How rough the road is under each axle (RMS of its bellow pressures' innovations,
+        # kPa): above ROUGH_ROAD_KPA the wheel loads miss the axles' hop (docs/vertical.md).
+        for name, x in zip(ROUGHNESS_NAMES, self.vertical.filter.roughness(), strict=True):
+            out[name] = x * 1e-3
         return out
 
     def _derivatives(self, sig: Mapping[str, Signal], t: float, dt: float) -> tuple[list[float], list[float]]:
@@ -797,6 +808,10 @@ _TUNING_KEYS = ("method", "roll_gradient", "tyre_trail", "cornering_coefficient"
 #: then what each unit's roll from the springs needs: its bellows.
 _ALL_GROUP_BITS = sum(1 << b for b in validity.BIT.values())
 _LOAD_RATIO_NAMES = ("load_ratio_front", "load_ratio_rear", "load_ratio_trailer")
+#: The diagnostics' road roughness per axle (kPa), INTERFACE.md's axle order.
+ROUGHNESS_NAMES = tuple(f"bellow_roughness_{a}" for a in AXLE_NAMES)
+#: Bellow roughness (kPa) from which an axle's road counts as rough (the damper term's gate).
+ROUGH_ROAD_KPA = ROUGH_ROAD_PA * 1e-3
 _LEARN_BITS = (1 << validity.BIT["VDC2"] | 1 << validity.BIT["HRW"],
                1 << validity.BIT["TRLR_DYN"] | 1 << validity.BIT["TRLR_WS"])
 _SPRING_BITS = (1 << validity.BIT["ASC4"], 1 << validity.BIT["TRLR_SUSP1"] | 1 << validity.BIT["TRLR_SUSP2"])

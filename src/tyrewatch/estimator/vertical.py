@@ -48,6 +48,11 @@ POLYTROPIC = 1.3  # air spring's polytropic exponent at the body's frequencies (
 
 AXLE_NAMES = ("front", "rear", "trailer1", "trailer2", "trailer3")  # INTERFACE.md §3 order
 N_AXLES = 5
+#: Bellow-pressure innovation RMS (Pa) above which an axle counts as on a rough road and
+#: its damper term starts to fade out (gone at 10 kPa: VerticalForces.rough_threshold); 4
+#: and 7 σ of the sensor noise. The bundled smooth-road runs stay below 4 kPa,
+#: straight_rough is above 15.
+ROUGH_ROAD_PA = 6.0e3
 N_WHEELS = 10  # wheel ends, ordered (axle 0 left, axle 0 right, axle 1 left, ...)
 
 NONE, CAUTION, WARNING = 0, 1, 2  # TFE_STATUS rollover field
@@ -730,7 +735,7 @@ class VerticalEstimate:
     rollover: int  # 0 none, 1 caution, 2 warning
     fy_axle: np.ndarray  # (5,) N, the lateral forces used, unit axes
     damper: np.ndarray  # (10,) N, the damper forces added to the air springs
-    rough: tuple[bool, ...] = (False,) * N_AXLES  # per axle: wheel hop seen, fz degraded
+    rough: tuple[bool, ...] = (False,) * N_AXLES  # per axle: wheel hop seen, its fz miss the hop
 
 
 class VerticalForces:
@@ -741,7 +746,8 @@ class VerticalForces:
     observer's forces. ``split``: "slip" (default), "load" or "equal" (the paper's).
     On a rough road (wheel hop in the pressures, ``VerticalEstimate.rough``) the damper
     term is faded out: there its phase error at 10-12 Hz does more harm than good, and
-    the wheel loads miss the hop inertia anyway, so the caller should mark fz degraded.
+    the wheel loads miss the hop inertia anyway (the estimator reports the roughness per axle
+    in its diagnostics: docs/vertical.md).
     """
 
     def __init__(self, axles: AxleArrays, split: str = "slip", damper: bool = True,
@@ -755,10 +761,7 @@ class VerticalForces:
         self.filter = filter_ if filter_ is not None else BellowPressureFilter()
         self.monitor = monitor if monitor is not None else RolloverMonitor()
         self.cornering_coefficient = cornering_coefficient
-        # Bellow-pressure innovation RMS (Pa) above which an axle counts as on a rough road,
-        # and at which its damper term is gone: 4 and 7 σ of the sensor noise. The bundled
-        # smooth-road runs stay below 4 kPa, straight_rough is above 15 kPa.
-        self.rough_threshold = (6.0e3, 10.0e3)
+        self.rough_threshold = (ROUGH_ROAD_PA, 10.0e3)
 
     def on_bellows(self, t: float, axles: Sequence[int] | slice, p_gauge: Any) -> None:
         self.filter.update(t, axles, p_gauge)
