@@ -32,9 +32,15 @@ UNIT = {"fx_front": "tractor", "fx_rear": "tractor", "fx_trailer": "trailer", "f
 # scrubs the tyres sideways (r·φ̇ at the contact patch, ±1.5 kN at the front), faster
 # than an estimate built on 10-20 ms samples follows, and the bodies' bounce and pitch
 # shake the accelerometers.
+# The manoeuvres on that road add the hitch's: the trailer's x balance there carries the
+# bodies' pitch and bounce in its accelerometer (fx_hitch of the lane change on it passes
+# by a hair: 2.84 kN against 2.94 kN).
 KNOWN = {
     ("straight_rough", "fy_rear"): "RMS 925 N vs 785 N (1 % of the tractor's weight)",
     ("straight_rough", "fx_hitch"): "RMS 2.39 kN vs 1.92 kN (1 % of the trailer's weight)",
+    ("step_steer_rough", "fx_hitch"): "RMS 2.02 kN vs 1.92 kN (1 % of the trailer's weight), 31 % of peak",
+    ("sine_sweep_rough", "fx_hitch"): "RMS 3.64 kN vs 2.94 kN (1 % of the trailer's weight), 68 % of peak",
+    ("sine_sweep_rough", "fy_hitch"): "RMS 10.7 % of the peak vs 10 %",
 }
 
 _runs: dict[str, Run] = {}
@@ -76,8 +82,9 @@ def test_longitudinal_force_target(runs, name, force):
 
 @pytest.mark.parametrize("name", [
     pytest.param(n, marks=pytest.mark.xfail(strict=True, reason=(
-        "11-18 % RMS of static on every wheel: the axles' wheel-hop inertia at 10-12 Hz is "
-        "not in the bellow pressure (docs/vertical.md)"))) if n == "straight_rough" else n
+        "on the B/C road 6-18 % RMS of static (straight_rough 11-18 %, the manoeuvres' worst "
+        "wheel 5.9-12.2 %): the axles' wheel-hop inertia at 10-12 Hz is not in the bellow "
+        "pressure (docs/vertical.md)"))) if SCENARIOS[n].road_class else n
     for n in sorted(SCENARIOS)])
 def test_vertical_force_target(runs, name):
     """The whole estimator, as replay runs it (observer lateral forces, sampled bellows,
@@ -95,7 +102,9 @@ def test_vertical_force_target(runs, name):
 def test_valid_after_convergence(runs, name):
     r = runs(name)
     # Valid within the first half second and from then on: no input is missing in the
-    # bundled recordings.
+    # bundled recordings, and none is wrong (on the rough road the wheel-speed and bellow
+    # checks found the hop's slip and pressure swings erratic, and the estimate went to
+    # fault, until they took the road into account).
     first_valid = int(np.argmax(r.state == 2))
     assert first_valid * 0.01 < 0.5
     assert np.all(r.state[first_valid:] == 2)

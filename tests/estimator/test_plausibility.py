@@ -16,7 +16,15 @@ import pytest
 
 from tyrewatch.estimator.core import Estimator, EstimatorParams
 from tyrewatch.estimator.inputs import KMH, InputState, Signal
-from tyrewatch.estimator.plausibility import LOAD_TOLERANCE, Plausibility
+from tyrewatch.estimator.plausibility import (
+    LOAD_TOLERANCE,
+    ROUGH_HOLD_S,
+    SIBLING_LIMIT,
+    SIBLING_LIMIT_ROUGH,
+    WHEEL_NOISE_LIMIT,
+    WHEEL_NOISE_LIMIT_ROUGH,
+    Plausibility,
+)
 from tyrewatch.estimator.validity import BIT
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -49,6 +57,7 @@ class Truck:
         self.faults: dict[str, float | None] = {}  # signal → value it is forced to (None: as now)
         self.speed = SPEED  # km/h
         self.wheels_lost = False  # the 20 ms groups' frames do not arrive
+        self.roughness: list[float] = [1.5e3] * 5  # the bellow filter's per axle, Pa: a smooth road
         tracks = {a.name: a.track for a in self.p.axles}
         self.tracks = tracks
         # Static bellow pressures that carry the configured loads exactly (kPa).
@@ -105,7 +114,7 @@ class Truck:
                 self._put("omega_trailer", sum(trl) / 4 * KMH / self.p.rigid.rwt)
                 for i, p in enumerate(self.bellow):
                     self._put(f"bellow_{i}", f.get(f"bellow_{i}", p + 10 * self._dither(30 + i)))
-            self.checks.update(self.t, DT, self.inputs)
+            self.checks.update(self.t, DT, self.inputs, self.roughness)
 
     def _theta(self) -> float:
         return 0.0  # both units yaw alike: the articulation angle holds
@@ -227,6 +236,82 @@ def test_a_trailer_bellow_that_leaves_its_siblings_is_found():
     truck.cycle(300)
     assert truck.erratic == {("TRLR_SUSP1", "Axle2LeftBellowPressure")}
     assert truck.checks.suspect_bits == 1 << BIT["TRLR_SUSP1"]
+
+
+ROUGH = [15e3, 20e3, 14e3, 13e3, 12e3]  # Pa: the B/C road's bellow roughness (≥ 12 kPa)
+REAR = ("RL", "RR")
+REAR_IDS = {("HRW", "RearAxleLeftWheelSpeed"), ("HRW", "RearAxleRightWheelSpeed")}
+
+
+def _swinging_rear_wheels(truck: Truck, rms_d2: float, seconds: float) -> None:
+    """The drive axle's wheel speeds swinging at the 11 Hz axle hop (the slip following
+    the tyre load), sized so that their 2nd difference at 20 ms has RMS ``rms_d2`` km/h
+    (the check's measure: 2 − 2 cos(2π·11·0.02) = 1.63 times the swing, over √2)."""
+    amplitude = rms_d2 * math.sqrt(2) / (2 - 2 * math.cos(2 * math.pi * 11 * 0.02))
+    for _ in range(round(seconds / DT)):
+        for k, name in enumerate(REAR):
+            truck.faults[name] = SPEED + amplitude * math.sin(2 * math.pi * 11 * truck.t + k)
+        truck.cycle()
+
+
+def test_a_driven_wheels_slip_swinging_on_a_rough_road_is_not_sensor_noise():
+    """On the rough road the drive axle's wheel speeds swing with the tyre loads (0.42-0.52
+    km/h of 2nd difference fault-free in the rough manoeuvres), above the sensor-noise
+    limit: with the bellows saying the road is rough the looser limit applies; on a
+    smooth road, or with one axle's bellows alone noisy (a transducer, not the road), the
+    same swing is a fault; and a wheel far noisier than the road is one there too."""
+    swing = 0.5
+    assert WHEEL_NOISE_LIMIT < swing < WHEEL_NOISE_LIMIT_ROUGH
+    rough = Truck()
+    rough.roughness = ROUGH
+    rough.cycle(100)
+    _swinging_rear_wheels(rough, swing, 3.0)
+    assert rough.checks.rough_road and rough.erratic == frozenset()
+
+    smooth = Truck()
+    smooth.cycle(100)
+    _swinging_rear_wheels(smooth, swing, 3.0)
+    assert not smooth.checks.rough_road and smooth.erratic == REAR_IDS
+
+    one = Truck()
+    one.roughness = [1.5e3, 40e3, 1.5e3, 1.5e3, 1.5e3]  # the rear axle's bellows alone
+    one.cycle(100)
+    _swinging_rear_wheels(one, swing, 3.0)
+    assert not one.checks.rough_road and one.erratic == REAR_IDS
+
+    noisy = Truck()
+    noisy.roughness = ROUGH
+    noisy.cycle(100)
+    _swinging_rear_wheels(noisy, 2.0 * WHEEL_NOISE_LIMIT_ROUGH, 3.0)
+    assert noisy.erratic == REAR_IDS
+
+
+def test_the_road_stays_rough_for_a_moment_after_the_bellows_calm():
+    truck = Truck()
+    truck.roughness = ROUGH
+    truck.cycle(10)
+    truck.roughness = [1.5e3] * 5
+    truck.cycle(round(ROUGH_HOLD_S / DT) - 2)
+    assert truck.checks.rough_road
+    truck.cycle(3)
+    assert not truck.checks.rough_road
+
+
+@pytest.mark.parametrize(("rough", "kpa", "found"), [
+    (False, 0.5 * (SIBLING_LIMIT + SIBLING_LIMIT_ROUGH), True),
+    (True, 0.5 * (SIBLING_LIMIT + SIBLING_LIMIT_ROUGH), False),
+    (True, 100.0, True),  # 1 bar is found on the rough road as well
+])
+def test_the_bellow_siblings_limit_on_a_rough_road(rough, kpa, found):
+    """A lane change or braking on the rough road takes a trailer bellow up to 53 kPa from
+    its siblings (low-passed) fault-free: there the limit is SIBLING_LIMIT_ROUGH."""
+    truck = Truck()
+    if rough:
+        truck.roughness = ROUGH
+    truck.cycle(100)
+    truck.bellow[6] += kpa  # trailer axle 2 left, its noise kept (a constant would be stuck)
+    truck.cycle(300)
+    assert (truck.erratic == {("TRLR_SUSP1", "Axle2LeftBellowPressure")}) is found, truck.erratic
 
 
 def test_a_stuck_bellow_of_the_trailer_axle_3_blanks_the_trailer_loads_not_the_forces():

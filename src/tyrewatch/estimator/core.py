@@ -503,7 +503,9 @@ class Estimator:
             dt = 1.0 / p.rate_hz
         self.t = t
         sig = self.inputs.signals
-        self.checks.update(t, dt, self.inputs)  # first: it takes erratic wheels out of the axle speeds
+        # First: it takes erratic wheels out of the axle speeds (and judges them knowing
+        # whether the road is rough).
+        self.checks.update(t, dt, self.inputs, self.vertical.filter.roughness())
         # Every other input this cycle uses, read once (NaN if never seen).
         (steer, ay_s, ax_s, ay_t, ax_t, brake_f, brake_r, brake_t, gear, engine, omega_t,
          *bellows) = [sig.get(name, _NO_SIGNAL).value for name in _STEP_INPUTS]

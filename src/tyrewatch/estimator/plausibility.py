@@ -7,7 +7,7 @@ the estimate is computed from it and called valid. The fault campaign
 (``bench/fault_campaign.py``, docs/reliability.md) measured exactly that. These checks
 compare the inputs with each other where the physics ties them, and name the signal
 that disagrees (``erratic``: for DM1, FMI 2 *data erratic*). Each check, and why it holds
-(fault-free figures: the five bundled scenarios):
+(fault-free figures: the bundled scenarios, smooth and rough):
 
 - **time**: a group's frames must not go back in time (a clock stepped back, a log
   spliced). Such a frame is dropped: its sample would be filed at a time that has
@@ -25,7 +25,10 @@ that disagrees (``erratic``: for DM1, FMI 2 *data erratic*). Each check, and why
   0.1 kPa, 1/256 km/h). Steering, brakes, torque and gear may legitimately hold still.
 - **noise**: the RMS of a gyro's or wheel speed's second difference is √6 × its white
   noise (the motion's own share is 100× smaller at these rates); ``NOISE_LIMIT`` and
-  ``WHEEL_NOISE_LIMIT`` are 3× the simulated sensors'.
+  ``WHEEL_NOISE_LIMIT`` are 3× the simulated sensors'. Not on a rough road: there a
+  driven or braked wheel's slip swings with its tyre load at the axle's hop, and the
+  wheels' limit is ``WHEEL_NOISE_LIMIT_ROUGH`` (as an ABS's rough-road detection does, the
+  road is told from the bellow pressures: ``rough_road``).
 - **yaw rates against the wheels**: a non-driven axle's wheels roll at u ∓ r·track/2
   whatever its lateral slip, so (v_right − v_left)/track is the unit's yaw rate (over
   cos δ on the steered front axle). The tractor is checked against its front axle (the
@@ -48,14 +51,17 @@ that disagrees (``erratic``: for DM1, FMI 2 *data erratic*). Each check, and why
 - **trailer bellows against each other**: a trailer's axles on one side share their air
   (one levelling valve per side), so each pressure follows its siblings'; low-passed over
   ``SIBLING_TAU`` the fault-free deviation is ≤ 33 kPa (a lane change, the rough road), so
-  1 bar is found in 0.2 s and 0.5 bar not reliably. The tractor has one bellow per side
-  and axle, nothing to compare with: a tractor bellow's offset is found only when it
-  moves its axle's load past the load check's tolerance.
+  1 bar is found in 0.2 s and 0.5 bar not reliably; a lane change or braking on the rough
+  road reaches 53 kPa, and there the limit is ``SIBLING_LIMIT_ROUGH`` (1 bar in 0.5 s).
+  The tractor has one bellow per side and axle, nothing to compare with: a tractor
+  bellow's offset is found only when it moves its axle's load past the load check's
+  tolerance.
 - **configured masses against the bellows**: each tractor axle's and the trailer
   group's load, Σ p·A + the axles' own weight, averaged over ``LOAD_TAU`` while not
   braking, must be within ``LOAD_TOLERANCE`` of the static load the config implies
-  (fault-free within 4 %, the rough road included). Wrong masses make every force wrong:
-  a mismatch is a fault (validity.py), and the ratios are in the estimate's diagnostics.
+  (fault-free within 2.2 % on the smooth roads, 6.4 % on the rough one, after 0.5 s).
+  Wrong masses make every force wrong: a mismatch is a fault (validity.py), and the
+  ratios are in the estimate's diagnostics.
 
 A finding is held for ``HOLD_S`` after its condition clears, so that an intermittent
 fault does not make the state flicker, and it stands while its check cannot judge
@@ -70,6 +76,7 @@ from typing import Any
 
 from tyrewatch.estimator.inputs import GROUPS, KMH, STALE_PERIODS, InputState, Signal
 from tyrewatch.estimator.validity import BIT
+from tyrewatch.estimator.vertical import ROUGH_ROAD_PA
 
 STUCK_S = 0.5  # s of one repeated raw value (and ≥ STUCK_SAMPLES samples)
 STUCK_SAMPLES = 10
@@ -87,6 +94,10 @@ NOISE_GAP = 0.025  # s: samples further apart than this (two lost) are not conse
 SLIP_AX = 1.0  # m/s²: harder braking or traction suspends the yaw-rate check
 SLIP_HOLD = 0.5  # s it stays suspended after (the slip differences settle)
 WHEEL_NOISE_LIMIT = 0.25  # km/h, RMS of a wheel speed's 2nd difference: 3.4× the simulated √6 × 0.03
+#: km/h, the same on a rough road (``ROUGH_ROAD_PA``): there the tyre loads swing at the
+#: axles' hop and a driven or braked wheel's slip with them, 0.42-0.52 km/h fault-free in
+#: a lane change, step steer and braking in a curve on the B/C road. 1.4× that.
+WHEEL_NOISE_LIMIT_ROUGH = 0.75
 WHEEL_NOISE_A = 1.0 / 25  # per sample: a 0.5 s average of a 20 ms wheel speed
 WHEEL_TAU = 0.2  # s
 #: The most one sample's squared second difference adds to a noise average, as a multiple
@@ -99,7 +110,12 @@ WHEEL_SHARE = 0.02
 THETA_TAU = 2.0  # s: the complementary filter's pull towards the hitch-angle sensor
 THETA_LIMIT = 0.03  # rad (fault-free ≤ 0.01)
 SIBLING_TAU = 0.3  # s
-SIBLING_LIMIT = 50.0  # kPa (fault-free ≤ 33 after SIBLING_TAU, on every scenario)
+SIBLING_LIMIT = 50.0  # kPa (fault-free ≤ 33 after SIBLING_TAU, on every smooth-road scenario)
+SIBLING_LIMIT_ROUGH = 80.0  # kPa on a rough road: its manoeuvres reach 53 (1.5× that)
+#: s the road stays rough after the median axle's bellow roughness fell back below the
+#: vertical forces' gate (``ROUGH_ROAD_PA``; the median, as one faulty transducer's noise
+#: is not a road): the checks' averages forget the road's share that slowly.
+ROUGH_HOLD_S = 1.0
 LOAD_TAU = 3.0  # s
 LOAD_WARMUP = 0.3  # s of bellow data before the loads are judged: no later than the estimate converges
 LOAD_TOLERANCE = 0.10  # share of the static load
@@ -254,6 +270,8 @@ class Plausibility:
         self._cycles = 0
         self.erratic: frozenset[tuple[str, str]] = frozenset()
         self.suspect_bits = 0
+        self.rough_road = False  # the bellows say the road is rough (the looser limits apply)
+        self._rough_until = -math.inf
         self.articulation_ok = True
         self.loads_ok = True
         self.excluded: frozenset[int] = frozenset()  # wheel indices left out of their axle's speed
@@ -322,10 +340,12 @@ class Plausibility:
                     break
         return bits
 
-    def update(self, t: float, dt: float, inputs: InputState) -> None:
+    def update(self, t: float, dt: float, inputs: InputState, roughness: Sequence[float] = ()) -> None:
         """Run the checks on this cycle's inputs (before the estimator reads them: a wheel
         found erratic is taken out of its axle's speed here). The checks of the 20 ms
-        groups (wheels, bellows) run when one of their frames has come."""
+        groups (wheels, bellows) run when one of their frames has come. ``roughness``: the
+        bellow filter's innovation RMS per axle (Pa), which tells a rough road."""
+        self._road(t, roughness)
         signals = inputs.signals
         self.missing = self.missing_bits(t, signals, inputs.group_period)
         self._cycles += 1
@@ -426,6 +446,17 @@ class Plausibility:
             self.suspect_bits = bits
             self._bad_wheels_changed = False
 
+    def _road(self, t: float, roughness: Sequence[float]) -> None:
+        """``rough_road``: the median axle's roughness above ``ROUGH_ROAD_PA``, or was
+        within ``ROUGH_HOLD_S``."""
+        if roughness:
+            v = sorted(x if x == x else 0.0 for x in roughness)  # NaN (no frame yet): smooth
+            n = len(v)
+            median = v[n // 2] if n % 2 else (v[n // 2 - 1] + v[n // 2]) / 2
+            if median > ROUGH_ROAD_PA:
+                self._rough_until = t + ROUGH_HOLD_S
+        self.rough_road = t < self._rough_until
+
     def _restart(self, t: float) -> None:
         """After frames went back in time the signals' histories are not one motion: the
         filters start again (the findings stand until their checks pass)."""
@@ -502,10 +533,11 @@ class Plausibility:
         w = self.wheels
         if not speed > MOVING:
             return
+        noise_limit = WHEEL_NOISE_LIMIT_ROUGH if self.rough_road else WHEEL_NOISE_LIMIT
         for i, (since, n) in enumerate(self._wheel_runs):
             if n >= STUCK_SAMPLES and self._wheel_time[i // 4] - since >= STUCK_S:
                 found.append(WHEELS[i])
-            if self._wheel_noise[i] > WHEEL_NOISE_LIMIT * WHEEL_NOISE_LIMIT:
+            if self._wheel_noise[i] > noise_limit * noise_limit:
                 found.append(WHEELS[i])
         corr = []
         for i in range(8):
@@ -644,6 +676,7 @@ class Plausibility:
     def _check_siblings(self, t: float, dt: float, signals: Mapping[str, Signal],
                         found: list[tuple[str, str]]) -> None:
         a = dt / (SIBLING_TAU + dt)
+        limit = SIBLING_LIMIT_ROUGH if self.rough_road else SIBLING_LIMIT
         get, lp = signals.get, self._sibling_lp
         for side, names in self._sibling_sides:
             p = []
@@ -660,7 +693,7 @@ class Plausibility:
                     lp[k] = v
                     if abs(v) > worst:
                         worst, worst_k = abs(v), k
-                if worst > SIBLING_LIMIT:
+                if worst > limit:
                     # With two axles a side the odd one cannot be told: both are named.
                     found.extend(BELLOWS[k] for k in (side if n1 == 1 else (worst_k,)))
 

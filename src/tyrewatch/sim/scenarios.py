@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -99,18 +99,31 @@ def _sine_sweep(t: float) -> float:
     return 0.3 * math.sin(2 * math.pi * (f0 * tau + (f1 - f0) * tau * tau / (2 * length)))
 
 
+_SMOOTH = (
+    Scenario("dlc", "double lane change, 60 km/h, 3.5 m offset (≈ 0.3 g)", 25.0, 60.0,
+             22450.0, path=_dlc_path),
+    Scenario("brake_turn", "steady 110 m curve at 50 km/h, then braking at 2.5 m/s² in it",
+             25.0, 50.0, 22450.0, path=_curve_path, speed_ref=_brake_in_curve),
+    Scenario("step_steer", "0.6 rad steering-wheel step at 70 km/h, part load", 20.0, 70.0,
+             12000.0, steer=_step_steer),
+    Scenario("sine_sweep", "steering sweep 0.1-1.5 Hz at 70 km/h", 27.0, 70.0, 22450.0,
+             steer=_sine_sweep),
+)
+
+
+def _on_rough_road(s: Scenario) -> Scenario:
+    """The same manoeuvre on straight_rough's road: where the smooth set's wheel-speed
+    and bellow checks met their first false alarms (docs/reliability.md)."""
+    return replace(s, name=f"{s.name}_rough", description=f"{s.description}, on an ISO 8608 class B/C road",
+                   road_class="B/C")
+
+
 SCENARIOS: dict[str, Scenario] = {
     s.name: s
     for s in (
-        Scenario("dlc", "double lane change, 60 km/h, 3.5 m offset (≈ 0.3 g)", 25.0, 60.0,
-                 22450.0, path=_dlc_path),
-        Scenario("brake_turn", "steady 110 m curve at 50 km/h, then braking at 2.5 m/s² in it",
-                 25.0, 50.0, 22450.0, path=_curve_path, speed_ref=_brake_in_curve),
-        Scenario("step_steer", "0.6 rad steering-wheel step at 70 km/h, part load", 20.0, 70.0,
-                 12000.0, steer=_step_steer),
-        Scenario("sine_sweep", "steering sweep 0.1-1.5 Hz at 70 km/h", 27.0, 70.0, 22450.0,
-                 steer=_sine_sweep),
+        *_SMOOTH,
         Scenario("straight_rough", "straight at 70 km/h on an ISO 8608 class B/C road", 25.0,
                  70.0, 12000.0, path=_straight_path, road_class="B/C"),
+        *map(_on_rough_road, _SMOOTH),
     )
 }
