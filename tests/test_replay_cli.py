@@ -6,6 +6,7 @@ from __future__ import annotations
 import contextlib
 import gzip
 import io
+import json
 import math
 import os
 import re
@@ -201,6 +202,9 @@ def test_summary_reports_the_run(drive: Path, reference: Replay):
     assert f"/ {v / 1000:.1f} ({t:.2f})" in out[-1]
 
 
+AXLES = ("front", "rear", "trailer1", "trailer2", "trailer3")
+
+
 def test_summary_says_where_the_road_was_rough(simulated: Callable[..., Path], reference: Replay, work: Path):
     """The bellow pressures' roughness per axle (``/diagnostics``' bellow_roughness_*) is
     above the rough-road gate (6 kPa) under every axle of straight_rough (ISO 8608 B/C,
@@ -208,11 +212,18 @@ def test_summary_says_where_the_road_was_rough(simulated: Callable[..., Path], r
     hop (docs/vertical.md). The smooth lane change (1.5-3.3 kPa) has no such line."""
     assert not [s for s in reference.stdout if s.startswith("  rough road")]
     folder = simulated("straight_rough")  # the accuracy tests' run, simulated once
-    r = replay(folder / "drive.log", folder / "vehicle.toml", work / "rough.csv")
+    r = replay(folder / "drive.log", folder / "vehicle.toml", work / "rough.csv",
+               "--mcap", str(work / "rough.mcap"))
     assert r.code == 0, r.stderr
+    with open(work / "rough.mcap", "rb") as f:
+        diagnostics = [json.loads(m.data)["estimator"]
+                       for _, _, m in make_reader(f).iter_messages(topics=["/diagnostics"])]
+    assert len(diagnostics) >= 20
+    for d in diagnostics[2:]:  # after 2 s; the plausibility checks use their rough-road limits
+        assert min(d[f"bellow_roughness_{a}"] for a in AXLES) > 6.0 and d["rough_road"] == 1.0, d
     found = re.findall(r"(\w+) (\d+\.\d\d) \((\d+\.\d)\)", line(r.stdout, "rough road"))
     rough = {axle: (seconds, percent) for axle, seconds, percent in found}
-    assert list(rough) == ["front", "rear", "trailer1", "trailer2", "trailer3"]
+    assert list(rough) == list(AXLES)
     cycles = len(rows(r.csv))
     for seconds, percent in rough.values():
         assert float(percent) >= 95.0

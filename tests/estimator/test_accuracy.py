@@ -98,6 +98,16 @@ def test_vertical_force_target(runs, name):
     assert not bad, "; ".join(bad)
 
 
+def test_valid_after_convergence_on_another_rough_road(simulated):
+    """The sweep on another seed's B/C road (the accelerometers shaken harder): the
+    tractor's x balance gate held its 10 % limit for 0.1 s twice, fault-free, before it
+    took the rough road into account (core.Estimator._plausible)."""
+    r = replay(simulated("sine_sweep_rough", "--seed", "1"))
+    first_valid = int(np.argmax(r.state == 2))
+    assert first_valid * 0.01 < 0.5
+    assert np.all(r.state[first_valid:] == 2)
+
+
 @pytest.mark.parametrize("name", sorted(SCENARIOS))
 def test_valid_after_convergence(runs, name):
     r = runs(name)

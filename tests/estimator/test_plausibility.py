@@ -243,13 +243,15 @@ REAR = ("RL", "RR")
 REAR_IDS = {("HRW", "RearAxleLeftWheelSpeed"), ("HRW", "RearAxleRightWheelSpeed")}
 
 
-def _swinging_rear_wheels(truck: Truck, rms_d2: float, seconds: float) -> None:
-    """The drive axle's wheel speeds swinging at the 11 Hz axle hop (the slip following
-    the tyre load), sized so that their 2nd difference at 20 ms has RMS ``rms_d2`` km/h
-    (the check's measure: 2 − 2 cos(2π·11·0.02) = 1.63 times the swing, over √2)."""
+def _swinging_rear_wheels(truck: Truck, rms_d2: float, seconds: float,
+                          wheels: tuple[str, str] = REAR) -> None:
+    """The drive axle's wheel speeds (or ``wheels``) swinging at the 11 Hz axle hop (the
+    slip following the tyre load), sized so that their 2nd difference at 20 ms has RMS
+    ``rms_d2`` km/h (the check's measure: 2 − 2 cos(2π·11·0.02) = 1.63 times the swing,
+    over √2)."""
     amplitude = rms_d2 * math.sqrt(2) / (2 - 2 * math.cos(2 * math.pi * 11 * 0.02))
     for _ in range(round(seconds / DT)):
-        for k, name in enumerate(REAR):
+        for k, name in enumerate(wheels):
             truck.faults[name] = SPEED + amplitude * math.sin(2 * math.pi * 11 * truck.t + k)
         truck.cycle()
 
@@ -284,6 +286,16 @@ def test_a_driven_wheels_slip_swinging_on_a_rough_road_is_not_sensor_noise():
     noisy.cycle(100)
     _swinging_rear_wheels(noisy, 2.0 * WHEEL_NOISE_LIMIT_ROUGH, 3.0)
     assert noisy.erratic == REAR_IDS
+
+    # The front axle has no drive torque and its brake slip stays small there: it keeps
+    # the sensor's limit, so that a noisy front wheel is found (and left out) before the
+    # yaw-rate check blames the tractor's gyro for it.
+    front = Truck()
+    front.roughness = ROUGH
+    front.cycle(100)
+    _swinging_rear_wheels(front, swing, 3.0, ("FL", "FR"))
+    assert front.checks.rough_road
+    assert front.erratic == {("HRW", "FrontAxleLeftWheelSpeed"), ("HRW", "FrontAxleRightWheelSpeed")}
 
 
 def test_the_road_stays_rough_for_a_moment_after_the_bellows_calm():

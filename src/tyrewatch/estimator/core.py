@@ -251,6 +251,7 @@ class Estimator:
         # second: the estimate stayed *converging* for 10 s of clean frames after one.
         self._observer_limits = (self._weight, 5.0 * self._weight)
         self.observer_restarts = 0
+        self._roughness: list[float] = []  # the bellow filter's per axle, this cycle (Pa)
 
     # ------------------------------------------------------------------ inputs
     def handle(self, t: float, group: str, values: Mapping[str, float]) -> None:
@@ -505,7 +506,8 @@ class Estimator:
         sig = self.inputs.signals
         # First: it takes erratic wheels out of the axle speeds (and judges them knowing
         # whether the road is rough).
-        self.checks.update(t, dt, self.inputs, self.vertical.filter.roughness())
+        self._roughness = self.vertical.filter.roughness()
+        self.checks.update(t, dt, self.inputs, self._roughness)
         # Every other input this cycle uses, read once (NaN if never seen).
         (steer, ay_s, ax_s, ay_t, ax_t, brake_f, brake_r, brake_t, gear, engine, omega_t,
          *bellows) = [sig.get(name, _NO_SIGNAL).value for name in _STEP_INPUTS]
@@ -593,9 +595,11 @@ class Estimator:
         out["differentiator_restarts"] = float(d)
         out["observer_restarts"] = float(o)
         # How rough the road is under each axle (RMS of its bellow pressures' innovations,
-        # kPa): above ROUGH_ROAD_KPA the wheel loads miss the axles' hop (docs/vertical.md).
-        for name, x in zip(ROUGHNESS_NAMES, self.vertical.filter.roughness(), strict=True):
+        # kPa): above ROUGH_ROAD_KPA the wheel loads miss the axles' hop (docs/vertical.md),
+        # and where most axles are, the checks use their rough-road limits (rough_road 1).
+        for name, x in zip(ROUGHNESS_NAMES, self._roughness, strict=True):
             out[name] = x * 1e-3
+        out["rough_road"] = float(chk.rough_road)
         return out
 
     def _derivatives(self, sig: Mapping[str, Signal], t: float, dt: float) -> tuple[list[float], list[float]]:
@@ -731,13 +735,20 @@ class Estimator:
 
     def _plausible(self, forces: list[float], b: list[float]) -> bool:
         """Gates on what the observer did not use: the tractor's x balance (the row left
-        out of the square system) must close within 10 % of the tractor's weight, and no
-        lateral force may exceed the weight it acts on."""
+        out of the square system) must close within 10 % of the tractor's weight (20 % on a
+        rough road, ``Plausibility.rough_road``), and no lateral force may exceed the weight
+        it acts on.
+
+        On the B/C road the bodies' pitch and bounce shake the longitudinal accelerometer:
+        fault-free, the x row's residual held for 0.1 s reaches 45-94 % of the 10 % limit
+        there (124 % in sine_sweep_rough on another seed's road: degraded twice for 50-70
+        ms), against 22-40 % on the smooth roads."""
         if not all(map(math.isfinite, forces)):
             return False
         x_row = abs(self.square.tractor_x(forces) - b[5])
         lateral = abs(forces[3]) + abs(forces[4]) + abs(forces[5])
-        return x_row < self._x_row_limit and lateral < self._weight
+        limit = 2.0 * self._x_row_limit if self.checks.rough_road else self._x_row_limit
+        return x_row < limit and lateral < self._weight
 
     def _differentiator_converged(self) -> bool:
         if isinstance(self.diff, SuperTwistingDifferentiator):

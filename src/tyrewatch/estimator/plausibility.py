@@ -27,8 +27,9 @@ that disagrees (``erratic``: for DM1, FMI 2 *data erratic*). Each check, and why
   noise (the motion's own share is 100× smaller at these rates); ``NOISE_LIMIT`` and
   ``WHEEL_NOISE_LIMIT`` are 3× the simulated sensors'. Not on a rough road: there a
   driven or braked wheel's slip swings with its tyre load at the axle's hop, and the
-  wheels' limit is ``WHEEL_NOISE_LIMIT_ROUGH`` (as an ABS's rough-road detection does, the
-  road is told from the bellow pressures: ``rough_road``).
+  limit of the drive axle's and the trailer's wheels is ``WHEEL_NOISE_LIMIT_ROUGH`` (as an
+  ABS's rough-road detection does, the road is told from the bellow pressures:
+  ``rough_road``).
 - **yaw rates against the wheels**: a non-driven axle's wheels roll at u ∓ r·track/2
   whatever its lateral slip, so (v_right − v_left)/track is the unit's yaw rate (over
   cos δ on the steered front axle). The tractor is checked against its front axle (the
@@ -52,7 +53,8 @@ that disagrees (``erratic``: for DM1, FMI 2 *data erratic*). Each check, and why
   (one levelling valve per side), so each pressure follows its siblings'; low-passed over
   ``SIBLING_TAU`` the fault-free deviation is ≤ 33 kPa (a lane change, the rough road), so
   1 bar is found in 0.2 s and 0.5 bar not reliably; a lane change or braking on the rough
-  road reaches 53 kPa, and there the limit is ``SIBLING_LIMIT_ROUGH`` (1 bar in 0.5 s).
+  road reaches 53 kPa (59 on another seed's road), and there the limit is
+  ``SIBLING_LIMIT_ROUGH`` (1 bar in 0.4-0.8 s).
   The tractor has one bellow per side and axle, nothing to compare with: a tractor
   bellow's offset is found only when it moves its axle's load past the load check's
   tolerance.
@@ -94,9 +96,12 @@ NOISE_GAP = 0.025  # s: samples further apart than this (two lost) are not conse
 SLIP_AX = 1.0  # m/s²: harder braking or traction suspends the yaw-rate check
 SLIP_HOLD = 0.5  # s it stays suspended after (the slip differences settle)
 WHEEL_NOISE_LIMIT = 0.25  # km/h, RMS of a wheel speed's 2nd difference: 3.4× the simulated √6 × 0.03
-#: km/h, the same on a rough road (``ROUGH_ROAD_PA``): there the tyre loads swing at the
-#: axles' hop and a driven or braked wheel's slip with them, 0.42-0.52 km/h fault-free in
-#: a lane change, step steer and braking in a curve on the B/C road. 1.4× that.
+#: km/h, the same on a rough road (``rough_road``) for the drive axle's and the trailer's
+#: wheels: there the tyre loads swing at the axles' hop and a driven or braked wheel's slip
+#: with them, 0.42-0.52 km/h fault-free in a lane change, step steer and braking in a curve
+#: on the B/C road (1.4× that). Not the front wheels: no drive torque, and their brake slip
+#: stayed at 0.16 km/h there, so a noisy front wheel is still found before the yaw-rate
+#: check, which judges the tractor's gyro against that axle, blames the gyro for it.
 WHEEL_NOISE_LIMIT_ROUGH = 0.75
 WHEEL_NOISE_A = 1.0 / 25  # per sample: a 0.5 s average of a 20 ms wheel speed
 WHEEL_TAU = 0.2  # s
@@ -111,7 +116,7 @@ THETA_TAU = 2.0  # s: the complementary filter's pull towards the hitch-angle se
 THETA_LIMIT = 0.03  # rad (fault-free ≤ 0.01)
 SIBLING_TAU = 0.3  # s
 SIBLING_LIMIT = 50.0  # kPa (fault-free ≤ 33 after SIBLING_TAU, on every smooth-road scenario)
-SIBLING_LIMIT_ROUGH = 80.0  # kPa on a rough road: its manoeuvres reach 53 (1.5× that)
+SIBLING_LIMIT_ROUGH = 80.0  # kPa on a rough road: its manoeuvres reach 53 (seed 0) and 59 (seed 1)
 #: s the road stays rough after the median axle's bellow roughness fell back below the
 #: vertical forces' gate (``ROUGH_ROAD_PA``; the median, as one faulty transducer's noise
 #: is not a road): the checks' averages forget the road's share that slowly.
@@ -533,11 +538,12 @@ class Plausibility:
         w = self.wheels
         if not speed > MOVING:
             return
-        noise_limit = WHEEL_NOISE_LIMIT_ROUGH if self.rough_road else WHEEL_NOISE_LIMIT
+        rough = WHEEL_NOISE_LIMIT_ROUGH if self.rough_road else WHEEL_NOISE_LIMIT
         for i, (since, n) in enumerate(self._wheel_runs):
             if n >= STUCK_SAMPLES and self._wheel_time[i // 4] - since >= STUCK_S:
                 found.append(WHEELS[i])
-            if self._wheel_noise[i] > noise_limit * noise_limit:
+            limit = WHEEL_NOISE_LIMIT if i < 2 else rough  # the front axle's: see WHEEL_NOISE_LIMIT_ROUGH
+            if self._wheel_noise[i] > limit * limit:
                 found.append(WHEELS[i])
         corr = []
         for i in range(8):
