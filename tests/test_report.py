@@ -28,8 +28,16 @@ from mcap.writer import Writer
 
 from tyrewatch import plots
 from tyrewatch.cli import main
+from tyrewatch.commands.report import read_estimates
 from tyrewatch.estimator.vertical import CAUTION, RolloverMonitor
-from tyrewatch.mcaplog import FORCES_SCHEMA, FORCES_TOPIC, STATUS_SCHEMA, STATUS_TOPIC
+from tyrewatch.mcaplog import (
+    DIAGNOSTICS_SCHEMA,
+    DIAGNOSTICS_TOPIC,
+    FORCES_SCHEMA,
+    FORCES_TOPIC,
+    STATUS_SCHEMA,
+    STATUS_TOPIC,
+)
 from tyrewatch.names import OUTPUT_NAMES
 from tyrewatch.sim.output import write_truth_csv
 
@@ -81,8 +89,10 @@ def truth_table() -> dict[str, np.ndarray]:
 
 
 def write_estimate_mcap(path: Path, *, status: bool = True, body_edit=None, status_edit=None,
-                        topic: str = FORCES_TOPIC, chunk_size: int = 1 << 20) -> Path:
-    """The two estimate topics as INTERFACE.md section 5 has them, with the log's own schemas."""
+                        topic: str = FORCES_TOPIC, chunk_size: int = 1 << 20,
+                        diagnostics: dict[int, object] | None = None) -> Path:
+    """The two estimate topics as INTERFACE.md section 5 has them, with the log's own schemas;
+    ``diagnostics``: cycle → the /diagnostics estimator section's rough_road at it."""
     est = estimate_signals(CYCLES)
     with path.open("wb") as f:
         w = Writer(f, chunk_size=chunk_size)
@@ -91,6 +101,8 @@ def write_estimate_mcap(path: Path, *, status: bool = True, body_edit=None, stat
             FORCES_SCHEMA["title"], "jsonschema", json.dumps(FORCES_SCHEMA).encode()))
         stat = w.register_channel(STATUS_TOPIC, "json", w.register_schema(
             STATUS_SCHEMA["title"], "jsonschema", json.dumps(STATUS_SCHEMA).encode()))
+        diag = w.register_channel(DIAGNOSTICS_TOPIC, "json", w.register_schema(
+            DIAGNOSTICS_SCHEMA["title"], "jsonschema", json.dumps(DIAGNOSTICS_SCHEMA).encode()))
         for i in range(CYCLES):
             if i == DROPPED:
                 continue
@@ -110,6 +122,9 @@ def write_estimate_mcap(path: Path, *, status: bool = True, body_edit=None, stat
             w.add_message(forces, log_time=t_ns, publish_time=t_ns, data=json.dumps(body).encode())
             if status:
                 w.add_message(stat, log_time=t_ns, publish_time=t_ns, data=json.dumps(status_body).encode())
+            if diagnostics is not None and i in diagnostics:
+                d_body = {"frames_received": i, "estimator": {"rough_road": diagnostics[i]}}
+                w.add_message(diag, log_time=t_ns, publish_time=t_ns, data=json.dumps(d_body).encode())
             if i == OFF_GRID_AFTER:
                 # Far off the truth: matched to a neighbouring row, it would be every output's max error.
                 wild: dict = {n: 1e6 for n in OUTPUT_NAMES} | {"state": "degraded"}
@@ -222,6 +237,33 @@ def test_ltr_panel_draws_the_estimators_rollover_thresholds_and_the_status_level
     # Time runs from the start of the log (0.5 s before the first estimate) in seconds.
     assert ltr.get_xlim()[0] == 0.0
     assert ltr.get_xlim()[1] == pytest.approx(0.5 + CYCLES * STEP_NS / 1e9)
+
+
+def test_wheel_load_panels_are_shaded_where_the_diagnostics_call_the_road_rough(tmp_path: Path):
+    """/diagnostics' estimator.rough_road (1 Hz; docs/vertical.md): each sample holds until
+    the next, the shading spans every wheel-load panel's height and names what it means
+    once; a sample that is not a number (an older log, another writer) is left out."""
+    path = write_estimate_mcap(tmp_path / "e.mcap", diagnostics={0: 0.0, 110: 1.0, 200: 1.0, 300: 0.0,
+                                                                   350: "yes"})
+    data, problems = read_estimates(path)
+    assert problems == []
+    assert data.rough is not None and data.rough_time_ns is not None
+    assert data.rough.tolist() == [False, True, True, False]
+    assert plots.rough_spans(data) == [pytest.approx((1.1, 1.9))]  # 1.1-3 s from the log's start
+    _, (_, vertical) = plots.figures(data)
+    panels = axes_titled(vertical, "vertical force")
+    assert len(panels) == 5
+    for ax in panels:
+        (shading,) = ax.collections
+        assert to_hex(shading.get_facecolor()[0]) == plots.ROUGH_COLOUR
+        x = shading.get_paths()[0].vertices[:, 0]
+        assert (x.min(), x.max()) == pytest.approx((1.1, 3.0))
+    labels = [t.get_text() for ax in panels for t in ax.texts]
+    assert labels == [" rough road: the wheel loads miss the axles' hop"]
+    # Without diagnostics (or never rough) nothing is shaded.
+    plain = _data(False)
+    _, (_, vertical) = plots.figures(plain)
+    assert not [ax.collections for ax in axes_titled(vertical, "vertical force") if ax.collections]
 
 
 def test_error_panels_only_with_truth_and_every_output_drawn_once():

@@ -5,7 +5,8 @@ Two figures, because twenty outputs with their truth and errors do not fit one r
 - the main one: lateral and longitudinal forces per axle group and at the hitch, the
   units' load transfer ratios against the estimator's rollover thresholds, and the
   estimator's state as a coloured band;
-- ``-vertical``: the vertical force of every wheel end, one panel per axle, left and right.
+- ``-vertical``: the vertical force of every wheel end, one panel per axle, left and right,
+  shaded where the log's diagnostics call the road rough (the loads miss the axles' hop).
 
 With truth, each value panel gets an error panel (estimate − truth) beside it and the truth
 is drawn dashed over the estimate. Forces are in kN, time in seconds from the log's start.
@@ -42,6 +43,7 @@ CAUTION_LTR, WARNING_LTR = RolloverMonitor().thresholds
 
 STATE_COLOURS = ("#bdbdbd", "#9ecae1", "#74c476", "#fdae6b", "#de2d26")
 ROLLOVER_COLOURS = {CAUTION: "#fdd0a2", WARNING: "#fcbba1"}
+ROUGH_COLOUR = "#e8e4f0"  # the wheel-load panels where the diagnostics call the road rough
 
 LATERAL = ("fy_front", "fy_rear", "fy_trailer", "fy_hitch")
 LONGITUDINAL = ("fx_front", "fx_rear", "fx_trailer", "fx_hitch")
@@ -72,6 +74,10 @@ class ReportData:
     settle_end_ns: int | None = None  # errors before this are not counted in the table
     accuracy: dict[str, tuple[float, float]] | None = None  # evaluate.summary's (RMS, max)
     units: dict[str, str] | None = None  # the accuracy's unit per output, for the legends
+    # /diagnostics' estimator.rough_road (once a second), when the log has it: each sample
+    # holds until the next one.
+    rough_time_ns: np.ndarray | None = None
+    rough: np.ndarray | None = None  # bool
 
 
 def envelope(t: np.ndarray, y: np.ndarray, max_points: int = MAX_POINTS) -> tuple[np.ndarray, np.ndarray]:
@@ -132,6 +138,38 @@ def _rollover_shading(ax: Axes, data: ReportData) -> None:
             # Spans the panel's height whatever its y-limits: x in data, y in axes units.
             ax.broken_barh(ranges, (0, 1), transform=ax.get_xaxis_transform(),
                            facecolors=ROLLOVER_COLOURS[level], zorder=0)
+
+
+def rough_spans(data: ReportData) -> list[tuple[float, float]]:
+    """(start, width) in s of the spans the diagnostics call a rough road; the last sample
+    holds for one diagnostics period."""
+    if data.rough is None or data.rough_time_ns is None or not len(data.rough):
+        return []
+    t = _seconds(data, data.rough_time_ns)
+    period = float(np.median(np.diff(t))) if len(t) > 1 else 1.0
+    ends = np.append(t[1:], t[-1] + period)
+    spans: list[tuple[float, float]] = []
+    for start, end, rough in zip(t, ends, data.rough, strict=True):
+        if not rough:
+            continue
+        if spans and abs(spans[-1][0] + spans[-1][1] - start) < 1e-9:
+            spans[-1] = (spans[-1][0], float(end) - spans[-1][0])
+        else:
+            spans.append((float(start), float(end - start)))
+    return spans
+
+
+def _rough_shading(ax: Axes, data: ReportData, label: bool) -> None:
+    """Where the road was rough: there the wheel loads miss the axles' hop, which the
+    bellow pressures do not carry (docs/vertical.md)."""
+    spans = rough_spans(data)
+    if not spans:
+        return
+    ax.broken_barh(spans, (0, 1), transform=ax.get_xaxis_transform(), facecolors=ROUGH_COLOUR, zorder=0)
+    if label:
+        ax.text(spans[0][0], 0.97, " rough road: the wheel loads miss the axles' hop",
+                transform=ax.get_xaxis_transform(), ha="left", va="top", fontsize="x-small", color="0.35",
+                zorder=1)
 
 
 def _settle_shading(ax: Axes, data: ReportData) -> None:
@@ -261,6 +299,7 @@ def figures(data: ReportData) -> list[tuple[str, Figure]]:
     for ax, err, axle in zip(values, errors, AXLE_NAMES, strict=True):
         _panel(ax, err, data, [f"fz_{axle}_{side}" for side in SIDES], SIDES, ("tab:blue", "tab:red"), 1e3,
                f"vertical force, {axle} axle wheel ends", "kN")
+        _rough_shading(ax, data, label=axle == AXLE_NAMES[0])
     _finish(vertical, data, values[0], band, "vertical force per wheel end")
     return [("", main), ("-vertical", vertical)]
 

@@ -98,6 +98,7 @@ def read_estimates(path: Path) -> tuple[ReportData, list[str]]:
     UsageError naming it."""
     from tyrewatch.cli import UsageError
     from tyrewatch.mcaplog import (
+        DIAGNOSTICS_TOPIC,
         FORCES_TOPIC,
         ROLLOVER_NAMES,
         STATE_NAMES,
@@ -112,14 +113,24 @@ def read_estimates(path: Path) -> tuple[ReportData, list[str]]:
     states: list[int] = []
     status_times: list[int] = []
     rollover: list[int] = []
+    rough_times: list[int] = []
+    rough: list[bool] = []
     if not path.exists():
         raise UsageError(f"{path}: no such file")
     if not path.is_file():
         raise UsageError(f"{path}: not a file")
     stats = ReadStats()
     try:
-        for topic, t, body in iter_messages(path, (FORCES_TOPIC, STATUS_TOPIC), stats):
+        for topic, t, body in iter_messages(path, (FORCES_TOPIC, STATUS_TOPIC, DIAGNOSTICS_TOPIC), stats):
             where = f"{path}: {topic} message at {t} ns"
+            if topic == DIAGNOSTICS_TOPIC:
+                # Only for the rough-road shading; a log from before the figure, or one whose
+                # diagnostics are not as tyrewatch writes them, is drawn without it.
+                flag = body.get("estimator", {}).get("rough_road") if isinstance(body, dict) else None
+                if isinstance(flag, int | float) and not isinstance(flag, bool):
+                    rough_times.append(t)
+                    rough.append(flag >= 0.5)
+                continue
             if not isinstance(body, dict):
                 raise UsageError(f"{where} is not a JSON object")
             if topic == STATUS_TOPIC:
@@ -168,6 +179,10 @@ def read_estimates(path: Path) -> tuple[ReportData, list[str]]:
         status_time_ns=np.array(status_times, dtype=np.int64)[status_order] if status_times else None,
         rollover=np.array(rollover, dtype=int)[status_order] if status_times else None,
     )
+    if rough_times:
+        rough_order = np.argsort(np.array(rough_times, dtype=np.int64), kind="stable")
+        data.rough_time_ns = np.array(rough_times, dtype=np.int64)[rough_order]
+        data.rough = np.array(rough, dtype=bool)[rough_order]
     return data, stats.problems
 
 
