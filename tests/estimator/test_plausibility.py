@@ -18,6 +18,7 @@ from tyrewatch.estimator.core import Estimator, EstimatorParams
 from tyrewatch.estimator.inputs import KMH, InputState, Signal
 from tyrewatch.estimator.plausibility import (
     LOAD_TOLERANCE,
+    MANOEUVRE_A,
     ROUGH_HOLD_S,
     SIBLING_LIMIT,
     SIBLING_LIMIT_ROUGH,
@@ -58,6 +59,7 @@ class Truck:
         self.speed = SPEED  # km/h
         self.wheels_lost = False  # the 20 ms groups' frames do not arrive
         self.roughness: list[float] = [1.5e3] * 5  # the bellow filter's per axle, Pa: a smooth road
+        self.ay_trailer = 0.0  # m/s², the trailer's lateral accelerometer (beside the yaw rate's)
         tracks = {a.name: a.track for a in self.p.axles}
         self.tracks = tracks
         # Static bellow pressures that carry the configured loads exactly (kPa).
@@ -94,7 +96,8 @@ class Truck:
             for name, v in (("yaw_rate", r1), ("trailer_yaw_rate", r2),
                             ("steer_wheel_angle", self._dither(3)),
                             ("ay_sensor", self.r * self.speed * KMH + self._dither(4)), ("ax_sensor", 0.0),
-                            ("trailer_ay_sensor", self._dither(5)), ("trailer_ax_sensor", self._dither(6)),
+                            ("trailer_ay_sensor", self.ay_trailer + self._dither(5)),
+                            ("trailer_ax_sensor", self._dither(6)),
                             ("articulation", f.get("articulation", self._theta() + self._dither(7)))):
                 if v is not None:
                     self._put(name, v)
@@ -309,15 +312,22 @@ def test_the_road_stays_rough_for_a_moment_after_the_bellows_calm():
     assert not truck.checks.rough_road
 
 
-@pytest.mark.parametrize(("rough", "kpa", "found"), [
-    (False, 0.5 * (SIBLING_LIMIT + SIBLING_LIMIT_ROUGH), True),
-    (True, 0.5 * (SIBLING_LIMIT + SIBLING_LIMIT_ROUGH), False),
-    (True, 100.0, True),  # 1 bar is found on the rough road as well
+BETWEEN = 0.5 * (SIBLING_LIMIT + SIBLING_LIMIT_ROUGH)
+
+
+@pytest.mark.parametrize(("rough", "ay", "kpa", "found"), [
+    (False, 2.0, BETWEEN, True),
+    (True, 2.0, BETWEEN, False),
+    (True, 0.0, BETWEEN, True),  # driving calmly on the rough road: the smooth limit
+    (True, 2.0, 100.0, True),  # 1 bar is found in a manoeuvre on the rough road as well
 ])
-def test_the_bellow_siblings_limit_on_a_rough_road(rough, kpa, found):
-    """A lane change or braking on the rough road takes a trailer bellow up to 53 kPa from
-    its siblings (low-passed) fault-free: there the limit is SIBLING_LIMIT_ROUGH."""
+def test_the_bellow_siblings_limit_on_a_rough_road(rough, ay, kpa, found):
+    """A lane change or braking on the rough road takes a trailer bellow up to 53-59 kPa
+    from its siblings (low-passed) fault-free: there, while the trailer's acceleration is
+    above MANOEUVRE_A, the limit is SIBLING_LIMIT_ROUGH; calm driving on it stays at 36."""
+    assert ay == 0.0 or ay > MANOEUVRE_A
     truck = Truck()
+    truck.ay_trailer = ay
     if rough:
         truck.roughness = ROUGH
     truck.cycle(100)
