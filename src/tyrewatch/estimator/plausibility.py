@@ -466,10 +466,10 @@ class Plausibility:
         """``rough_road``: the median axle's roughness above ``ROUGH_ROAD_PA``, or was
         within ``ROUGH_HOLD_S``."""
         if roughness:
-            v = sorted(x if x == x else 0.0 for x in roughness)  # NaN (no frame yet): smooth
+            v = sorted(roughness)
             n = len(v)
             median = v[n // 2] if n % 2 else (v[n // 2 - 1] + v[n // 2]) / 2
-            if median > ROUGH_ROAD_PA:
+            if median > ROUGH_ROAD_PA:  # False for NaN: no road is judged rough on it
                 self._rough_until = t + ROUGH_HOLD_S
         self.rough_road = t < self._rough_until
 
