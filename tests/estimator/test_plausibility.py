@@ -246,7 +246,7 @@ REAR = ("RL", "RR")
 REAR_IDS = {("HRW", "RearAxleLeftWheelSpeed"), ("HRW", "RearAxleRightWheelSpeed")}
 
 
-def _swinging_rear_wheels(truck: Truck, rms_d2: float, seconds: float,
+def _swinging_wheels(truck: Truck, rms_d2: float, seconds: float,
                           wheels: tuple[str, str] = REAR) -> None:
     """The drive axle's wheel speeds (or ``wheels``) swinging at the 11 Hz axle hop (the
     slip following the tyre load), sized so that their 2nd difference at 20 ms has RMS
@@ -270,24 +270,24 @@ def test_a_driven_wheels_slip_swinging_on_a_rough_road_is_not_sensor_noise():
     rough = Truck()
     rough.roughness = ROUGH
     rough.cycle(100)
-    _swinging_rear_wheels(rough, swing, 3.0)
+    _swinging_wheels(rough, swing, 3.0)
     assert rough.checks.rough_road and rough.erratic == frozenset()
 
     smooth = Truck()
     smooth.cycle(100)
-    _swinging_rear_wheels(smooth, swing, 3.0)
+    _swinging_wheels(smooth, swing, 3.0)
     assert not smooth.checks.rough_road and smooth.erratic == REAR_IDS
 
     one = Truck()
     one.roughness = [1.5e3, 40e3, 1.5e3, 1.5e3, 1.5e3]  # the rear axle's bellows alone
     one.cycle(100)
-    _swinging_rear_wheels(one, swing, 3.0)
+    _swinging_wheels(one, swing, 3.0)
     assert not one.checks.rough_road and one.erratic == REAR_IDS
 
     noisy = Truck()
     noisy.roughness = ROUGH
     noisy.cycle(100)
-    _swinging_rear_wheels(noisy, 2.0 * WHEEL_NOISE_LIMIT_ROUGH, 3.0)
+    _swinging_wheels(noisy, 2.0 * WHEEL_NOISE_LIMIT_ROUGH, 3.0)
     assert noisy.erratic == REAR_IDS
 
     # The front axle has no drive torque and its brake slip stays small there: it keeps
@@ -296,7 +296,7 @@ def test_a_driven_wheels_slip_swinging_on_a_rough_road_is_not_sensor_noise():
     front = Truck()
     front.roughness = ROUGH
     front.cycle(100)
-    _swinging_rear_wheels(front, swing, 3.0, ("FL", "FR"))
+    _swinging_wheels(front, swing, 3.0, ("FL", "FR"))
     assert front.checks.rough_road
     assert front.erratic == {("HRW", "FrontAxleLeftWheelSpeed"), ("HRW", "FrontAxleRightWheelSpeed")}
 

@@ -562,7 +562,7 @@ class Estimator:
             self.square.set_angles(delta, theta)
             forces = self._observe(delta, theta, b, dt)
             fz, ltr, self._rollover_level = self.vertical.wheel_loads(
-                t, forces[0], forces[3], delta, forces[4], forces[5], r2, speed)
+                t, forces[0], forces[3], delta, forces[4], forces[5], r2, speed, self._roughness)
 
         # Step 4: state and per-output validity.
         out = None if forces is None else _output_list(forces, fz, ltr)

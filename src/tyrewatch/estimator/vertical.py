@@ -806,16 +806,19 @@ class VerticalForces:
 
     def wheel_loads(self, t: float, fx_front: float, fy_front: float, delta: float, fy_rear: float,
                     fy_trailer: float, yaw_rate_trailer: float = 0.0, speed: float = math.nan,
+                    roughness: Sequence[float] | None = None,
                     ) -> tuple[list[float], tuple[float, float], int]:
         """What the estimator needs of :meth:`step`, in plain floats: (the ten fz, both
         LTRs, the rollover level). The same equations; with another split than "slip" it
-        is ``step`` itself."""
+        is ``step`` itself. ``roughness``: ``filter.roughness()`` if the caller has it for
+        this cycle already (no bellow sample since)."""
         if self.split != "slip":
             v = self.step(t, fx_front, fy_front, delta, fy_rear, fy_trailer, yaw_rate_trailer, speed)
             return v.fz.tolist(), v.ltr, v.rollover
         ax = self.axles
         if self.damper:
-            fs = self._spring_and_damper_forces(t)
+            fs = self._spring_and_damper_forces(
+                t, self.filter.roughness() if roughness is None else roughness)
         else:
             fs = [p * a for p, a in zip(self.filter.pressures(t), ax.area_list, strict=True)]
         loads = [fs[2 * i] + fs[2 * i + 1] + ax.mass_list[i] * G for i in ax.trailer_list]  # eq. 16
@@ -834,13 +837,13 @@ class VerticalForces:
             return None
         return [min(max((hi - x) / (hi - lo), 0.0), 1.0) for x in roughness]
 
-    def _spring_and_damper_forces(self, t: float) -> list[float]:
+    def _spring_and_damper_forces(self, t: float, roughness: Sequence[float]) -> list[float]:
         """``step``'s suspension forces with the damper term (``suspension_force`` +
         ``damper_force_from_pressure_rate``, faded out on a rough road), in plain floats:
         the same operations in the same order."""
         ax = self.axles
         p, dp, p_ride = self.filter.evaluate_lists(t)
-        fade = self._damper_fade(self.filter.roughness())
+        fade = self._damper_fade(roughness)
         exponent = 1.0 + 1.0 / POLYTROPIC
         floor = 0.1 * P_ATM
         fs = []
