@@ -152,6 +152,12 @@ def _wrong_mass(unit: str, factor: float) -> Fault:
                  whole_run=True, config=lambda c: faults.scale_mass(c, unit, factor))
 
 
+def _other_load(factor: float) -> Fault:
+    return Fault(f"trailer load {100 * (factor - 1):+.0f} % in config (mass and inertia)".replace("-", "−"),
+                 lambda f, a, b: f, ends=False, whole_run=True,
+                 config=lambda c: faults.scale_trailer_load(c, factor))
+
+
 def catalogue() -> list[Fault]:
     """Every fault of the campaign, in the table's order."""
     trlr = ("TRLR_DYN", "TRLR_WS", "TRLR_SUSP1", "TRLR_SUSP2")
@@ -184,6 +190,7 @@ def catalogue() -> list[Fault]:
         Fault("articulation sensor fails (n/a)",
               lambda f, a, b: faults.not_available(f, "TRLR_DYN", "ArticulationAngle", start=a), ends=False),
         *(_wrong_mass(unit, k) for unit in ("trailer", "tractor") for k in (0.8, 1.2)),
+        *(_other_load(k) for k in (0.65, 1.3)),
     ]
 
 

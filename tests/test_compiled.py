@@ -67,19 +67,26 @@ def test_the_compiled_wheel_holds_the_estimator_as_extension_modules(compiled):
     assert not list((ROOT / "src").rglob("*.so"))
 
 
-def test_compiled_replay_equals_the_interpreted_one(compiled, simulated, tmp_path):
+@pytest.mark.parametrize(("drive", "config"), [("dlc", None), ("step_steer", "dlc")],
+                         ids=["dlc", "step_steer-weighed"])
+def test_compiled_replay_equals_the_interpreted_one(compiled, simulated, tmp_path, drive, config):
+    """Byte-identical CSVs; the second drive with the other loading's config, so that the
+    trailer is weighed and the estimator rebuilt (estimator/payload.py) in compiled code."""
     _, site = compiled
-    folder = simulated("dlc")
+    folder = simulated(drive)
+    vehicle = folder / "vehicle.toml" if config is None else ROOT / "config" / f"{config}.toml"
     script = (
         "import sys, tyrewatch.estimator.core as c, tyrewatch.estimator.vertical as v\n"
         "assert c.__file__.endswith('.so') and v.__file__.endswith('.so'), (c.__file__, v.__file__)\n"
         "from tyrewatch.cli import main\n"
         "sys.exit(main(sys.argv[1:]))\n")
-    args = ["replay", str(folder / "drive.log"), "--config", str(folder / "vehicle.toml")]
+    args = ["replay", str(folder / "drive.log"), "--config", str(vehicle)]
     env = {**os.environ, "PYTHONPATH": str(site)}
     run = subprocess.run([sys.executable, "-c", script, *args, "--csv", str(tmp_path / "compiled.csv")],
                          env=env, capture_output=True, text=True, timeout=600, cwd=tmp_path)
     assert run.returncode == 0, run.stderr[-3000:]
+    if config is not None:
+        assert "weighed by its bellows at 1.01 s: 19550 kg" in run.stdout, run.stdout
     from tyrewatch.cli import main
 
     assert main([*args, "--csv", str(tmp_path / "interpreted.csv")]) == 0

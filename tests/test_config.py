@@ -355,6 +355,7 @@ BROKEN: list[tuple[str, Callable[[dict], None], str, str]] = [
     ("rate-low", _set("estimator", "rate_hz", 5), "estimator.rate_hz", "10..1000 Hz"),
     ("rate-high", _set("estimator", "rate_hz", 2000.0), "estimator.rate_hz", "out of range"),
     ("method", _set("estimator", "method", "ekf"), "estimator.method", "not one of"),
+    ("trailer-load", _set("estimator", "trailer_load", "weigh"), "estimator.trailer_load", "not one of"),
     ("k3-in-kN", _set("estimator", "observer_k3", 200.0), "estimator.observer_k3", "out of range"),
     ("tau-in-ms", _set("estimator", "smo_tau", 20.0), "estimator.smo_tau", "at most 1 s"),
     ("trail-negative", _set("estimator", "tyre_trail", -0.01), "estimator.tyre_trail", "out of range"),
@@ -575,7 +576,7 @@ def test_estimator_tuning_keys_reach_the_estimator(tmp_path: Path):
     defaults = EstimatorConfig()
     params = EstimatorParams.from_config(load_config(write(tmp_path, base())))
     for name in ("method", "roll_gradient", "tyre_trail", "cornering_coefficient", "observer_k1",
-                 "observer_k3", "smo_k_min", "smo_k_rel", "smo_tau"):
+                 "observer_k3", "smo_k_min", "smo_k_rel", "smo_tau", "trailer_load"):
         assert getattr(params, name) == getattr(defaults, name), name
     data = base()
     data["estimator"].update(observer_k1=4500.0, observer_k3=3.0e5, roll_gradient=0.12, tyre_trail=0.05,
@@ -593,10 +594,21 @@ def test_estimator_tuning_keys_reach_the_estimator(tmp_path: Path):
 
 
 def test_check_config_names_the_observer_and_only_the_constants_that_were_tuned(tmp_path: Path):
+    from tyrewatch.estimator.core import EstimatorParams
+
     data = base()
     p = check_config(write(tmp_path, data))
     assert p.returncode == 0, p.stdout + p.stderr
-    assert "  estimator  100 Hz, super-twisting observer\n" in p.stdout
+    weighed = "the trailer's load weighed by its bellows on each drive"
+    assert f"  estimator  100 Hz, super-twisting observer, {weighed}\n" in p.stdout
     data["estimator"].update(method="smo", smo_tau=0.03, observer_k3=2.0e5)  # k3 as the default: not listed
     p = check_config(write(tmp_path, data))
-    assert "  estimator  100 Hz, smo observer; tuned: smo_tau 0.03 s\n" in p.stdout, p.stdout
+    assert f"  estimator  100 Hz, smo observer, {weighed}; tuned: smo_tau 0.03 s\n" in p.stdout, p.stdout
+    data["estimator"].update(trailer_load="config")
+    p = check_config(write(tmp_path, data))
+    assert ("  estimator  100 Hz, smo observer, the trailer's load as configured (a mismatch with the bellows"
+            " is a fault); tuned: smo_tau 0.03 s\n") in p.stdout, p.stdout
+    assert EstimatorParams.from_config(load_config(write(tmp_path, data))).trailer_load == "config"
+    data["estimator"].update(trailer_load="weigh")
+    p = check_config(write(tmp_path, data))
+    assert p.returncode == 2 and "estimator.trailer_load" in p.stdout + p.stderr, p.stdout + p.stderr

@@ -22,6 +22,7 @@ import pytest
 
 from tyrewatch import faults
 from tyrewatch.config import load_config
+from tyrewatch.estimator import payload
 from tyrewatch.j1939.codec import database, make_id, parse_id
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -351,7 +352,46 @@ def test_clock_jumps(campaign, name):
         assert r.rejected.get("time_went_back", 0) > 0
 
 
-@pytest.mark.parametrize("name", ["trailer mass +20 % in config", "tractor mass −20 % in config"])
-def test_wrong_masses_in_the_config_are_a_fault(campaign, name):
+@pytest.mark.parametrize("name", ["tractor mass −20 % in config", "tractor mass +20 % in config"])
+def test_a_wrong_tractor_mass_in_the_config_is_a_fault(campaign, name):
+    """The trailer's weighing (estimator/payload.py) refuses loads whose front axle does
+    not fit the configured tractor: the load check's fault, as before the weighing."""
     r = _case(campaign, name)
     assert r.valid_share == 0.0 and r.timeline.endswith("F")
+
+
+def _weighed_at_one_second(r) -> None:
+    # "S 0.01 → C 1.31 → V": weighed at ADOPT_AFTER (1 s of bellow data), then converging
+    # again as from a cold start (0.3 s here, as the fault-free run's first), valid to the end.
+    starting, converging, valid = r.timeline.split(" → ")
+    assert starting.startswith("S ") and converging.startswith("C ") and valid == "V", r.timeline
+    assert float(starting[2:]) + float(converging[2:]) <= payload.ADOPT_AFTER + 0.35, r.timeline
+
+
+@pytest.mark.parametrize("name", ["trailer load −35 % in config (mass and inertia)",
+                                  "trailer load +30 % in config (mass and inertia)"])
+def test_a_trailer_loaded_otherwise_than_configured_is_weighed_and_adopted(campaign, name):
+    """A config written for another load: weighed, adopted, and then as accurate as the
+    right config. Mass and inertia are scaled together and the CoG kept, so the adapted
+    params are the truck's own; what differs is the 1 s longer start, and so which cycles
+    count: measured 5.61 against 5.59 % lateral, 1.27 against 1.26 % vertical. 0.2 points
+    allow that, not a wrong load (the mass alone 20 % off costs 1.1 points)."""
+    r = _case(campaign, name)
+    _weighed_at_one_second(r)
+    for group in ("lateral", "vertical"):
+        got, base = r.accuracy[group]
+        assert got <= base + 0.2, (group, got, base)
+
+
+@pytest.mark.parametrize("name", [
+    "trailer mass +20 % in config",
+    pytest.param("trailer mass −20 % in config", marks=pytest.mark.xfail(strict=True, reason=(
+        "the mass alone wrong: adopted right, with the inertia scaled from it 25 % high, "
+        "fy_rear and fy_hitch valid while wrong 0.65 s (docs/reliability.md, item 6)")))])
+def test_a_trailer_mass_alone_wrong_is_weighed_and_adopted(campaign, name):
+    """The mass typed for another load, the inertia for this one: the bellows give the
+    right mass, and the inertia is scaled from it by the config's radius of gyration, so
+    17 % low (+20 %) or 25 % high (−20 %). Not valid while wrong (``_case``) at +20 %, at
+    a cost of 1.1 points of lateral RMS (6.7 against 5.6 %) that the weighing cannot
+    see; −20 % exceeds the campaign's allowance."""
+    _weighed_at_one_second(_case(campaign, name))

@@ -302,7 +302,8 @@ def test_no_config_key_takes_a_path_yet():
     text_fields = {(cls.__name__, f.name) for cls in tables
                    for f in fields(cls) if "str" in str(f.type) or "Path" in str(f.type)}
     assert text_fields == {("BusConfig", "interface"), ("BusConfig", "channel"), ("AxleConfig", "name"),
-                           ("AxleConfig", "unit"), ("EstimatorConfig", "method")}  # method: one of four names
+                           ("AxleConfig", "unit"), ("EstimatorConfig", "method"),  # method: one of four names
+                           ("EstimatorConfig", "trailer_load")}  # adopt | config
 
 
 @pytest.fixture

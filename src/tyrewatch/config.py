@@ -123,6 +123,9 @@ AXLE_POSITION_TOL = 0.001  # m, front/rear position against the unit geometry
 AXLE_GROUP_TOL = 0.02  # m, mean trailer axle position against cog_to_axle_group
 RATE_HZ = (10.0, 1000.0)
 ESTIMATOR_METHODS = ("super_twisting", "smo", "kalman", "least_squares")
+#: [estimator] trailer_load: "adopt" the trailer the bellows weigh when it is not the
+#: config's (estimator/payload.py), or keep the "config"'s and call a mismatch a fault.
+TRAILER_LOADS = ("adopt", "config")
 #: [estimator] tuning keys: (name, plausible range, unit). The ranges are an order of
 #: magnitude or so around the defaults: wider than any truck needs, narrow enough to
 #: catch a unit mistake (kN for N, ms for s).
@@ -180,6 +183,7 @@ class EstimatorConfig:
     smo_k_min: float = 2.0e5  # variable-gain SMO, N/s
     smo_k_rel: float = 25.0  # variable-gain SMO, 1/s
     smo_tau: float = 0.02  # variable-gain SMO's equivalent-value filter, s
+    trailer_load: str = "adopt"  # adopt | config
 
 
 @dataclass(frozen=True)
@@ -626,6 +630,7 @@ def _read_estimator(problems: list[Problem], raw: Any) -> _Table:
     d = EstimatorConfig()
     t.number("rate_hz", RATE_HZ, "Hz", required=False, default=d.rate_hz)
     t.string("method", required=False, default=d.method, choices=ESTIMATOR_METHODS)
+    t.string("trailer_load", required=False, default=d.trailer_load, choices=TRAILER_LOADS)
     for name, limits, unit in ESTIMATOR_TUNING:
         t.number(name, limits, unit, required=False, default=getattr(d, name))
     t.unknown_keys()

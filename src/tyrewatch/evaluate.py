@@ -24,6 +24,7 @@ class Run:
     state: np.ndarray
     rollover: np.ndarray
     config: dict
+    estimator: Estimator | None = None  # as it ended the run
 
     def errors(self, name: str) -> np.ndarray:
         s = self.truth["time_ns"] >= self.truth["time_ns"][0] + SETTLE * 1e9
@@ -33,9 +34,10 @@ class Run:
         return float(self.truth[f"fz_{wheel}"][:50].mean())
 
 
-def replay(folder: Path, differentiator=None, **overrides) -> Run:
-    """Run the estimator over ``folder``/drive.log with ``folder``/vehicle.toml."""
-    cfg = tomllib.loads((folder / "vehicle.toml").read_text())
+def replay(folder: Path, differentiator=None, config: Path | None = None, **overrides) -> Run:
+    """Run the estimator over ``folder``/drive.log with ``folder``/vehicle.toml (or
+    ``config``: another truck's, or another loading's)."""
+    cfg = tomllib.loads((config or folder / "vehicle.toml").read_text())
     est = Estimator(EstimatorParams.from_config(cfg, **overrides), differentiator=differentiator)
     truth = read_truth_csv(folder / "truth.csv")
     index = {int(t): i for i, t in enumerate(truth["time_ns"])}
@@ -52,7 +54,7 @@ def replay(folder: Path, differentiator=None, **overrides) -> Run:
         for k, v in e.values.items():
             if v is not None:
                 values[k][i] = v
-    return Run(truth, values, state, rollover, cfg)
+    return Run(truth, values, state, rollover, cfg, est)
 
 
 def rms(x: np.ndarray) -> float:

@@ -290,3 +290,12 @@ def scale_mass(config: Config, unit: str, factor: float) -> Config:
         raise ValueError(f"unit {unit!r}: tractor or trailer")
     part = getattr(config, unit)
     return dataclasses.replace(config, **{unit: dataclasses.replace(part, mass=part.mass * factor)})
+
+
+def scale_trailer_load(config: Config, factor: float) -> Config:
+    """``config`` with the trailer's mass and yaw inertia times ``factor``: a config
+    written for another loading of the trailer (its CoG where it was), as a user's one
+    config is on every trip but one."""
+    t = config.trailer
+    return dataclasses.replace(config, trailer=dataclasses.replace(
+        t, mass=t.mass * factor, yaw_inertia=t.yaw_inertia * factor))

@@ -8,11 +8,19 @@ traffic give the same figures.
 
 from __future__ import annotations
 
+import math
 from collections import Counter
 from collections.abc import Mapping
 from dataclasses import dataclass
 
-from tyrewatch.estimator.core import ROUGH_ROAD_KPA, ROUGHNESS_NAMES, Estimate, State
+from tyrewatch.estimator.core import (
+    ROUGH_ROAD_KPA,
+    ROUGHNESS_NAMES,
+    TRAILER_ADOPTED,
+    TRAILER_REFUSED,
+    Estimate,
+    State,
+)
 from tyrewatch.j1939.codec import STALE_BIT
 from tyrewatch.names import OUTPUT_NAMES
 
@@ -49,6 +57,11 @@ class Summary:
         self.peaks: dict[str, Peak] = {}
         # Per axle, cycles with its bellows' roughness above the rough-road gate.
         self.rough_cycles: dict[str, int] = dict.fromkeys(ROUGHNESS_NAMES, 0)
+        # The trailer the estimator computed with: the config's (mass kg, king pin to CoG
+        # m), and each adoption or refusal of the bellows' weighing: (t_ns, state, kg, m).
+        self.trailer_configured: tuple[float, float] | None = None
+        self.trailer_events: list[tuple[int, int, float, float]] = []
+        self._trailer_state = -1
 
     def add(self, t_ns: int, estimate: Estimate) -> None:
         """One estimator cycle at ``t_ns``."""
@@ -63,6 +76,9 @@ class Summary:
                 if stale >> bit & 1:
                     self.stale_cycles[group] += 1
         diagnostics = estimate.diagnostics
+        weighing = diagnostics.get("trailer_weighing")
+        if weighing is not None and weighing != self._trailer_state:
+            self._note_trailer(t_ns, int(weighing), diagnostics)
         for name in ROUGHNESS_NAMES:
             if diagnostics.get(name, 0.0) > ROUGH_ROAD_KPA:
                 self.rough_cycles[name] += 1
@@ -73,6 +89,15 @@ class Summary:
             peak = peaks.get(name)
             if peak is None or abs(value) > abs(peak.value):
                 peaks[name] = Peak(float(value), t_ns)
+
+    def _note_trailer(self, t_ns: int, state: int, diagnostics: Mapping[str, float]) -> None:
+        mass = diagnostics.get("trailer_mass", math.nan)
+        lft = diagnostics.get("trailer_hitch_to_cog", math.nan)
+        if self.trailer_configured is None:
+            self.trailer_configured = (mass, lft)
+        if state in (TRAILER_ADOPTED, TRAILER_REFUSED):
+            self.trailer_events.append((t_ns, state, mass, lft))
+        self._trailer_state = state
 
     @property
     def seconds(self) -> float:
@@ -114,6 +139,7 @@ class Summary:
                 for axle, c in rough.items()))
             out.append("               the wheel loads there miss the axles' hop, which the bellow pressures "
                        "do not carry (docs/vertical.md)")
+        out += self._trailer_lines()
         ltr = [f"{n[4:]} {self._peak(n, 1.0, '.3f')}" for n in LTR_NAMES]
         out.append("  peak |LTR|   " + "   ".join(ltr))
         out.append("  peak forces  kN, the largest magnitude while valid (at s from the start)")
@@ -125,6 +151,23 @@ class Summary:
             out.append(f"    {label:<18}" + "   ".join(
                 f"{a} {self._peak(f'fz_{a}_left', 1e-3, '.1f')} / {self._peak(f'fz_{a}_right', 1e-3, '.1f')}"
                 for a in axles if f"fz_{a}_left" in OUTPUT_NAMES))
+        return out
+
+    def _trailer_lines(self) -> list[str]:
+        """What the bellows' weighing of the trailer changed (nothing: no line)."""
+        out: list[str] = []
+        for t_ns, state, mass, lft in self.trailer_events[-3:]:
+            label = "trailer" if not out else ""
+            head = f"  {label:<12} weighed by its bellows at {self.since_start(t_ns):.2f} s: "
+            if state == TRAILER_ADOPTED:
+                out.append(head + f"{mass:.0f} kg, CoG {lft:.2f} m behind the king pin, adopted")
+            else:
+                out.append(head + "no trailer fits these loads with the configured tractor (its mass? a "
+                           "bellow?), not adopted")
+        if out and self.trailer_configured is not None:
+            mass, lft = self.trailer_configured
+            out.append(f"               the config's: {mass:.0f} kg, CoG {lft:.2f} m behind the king pin "
+                       "(docs/model.md § 4)")
         return out
 
     def _peak(self, name: str, scale: float, fmt: str) -> str:

@@ -115,6 +115,8 @@ def _estimator(config: Config) -> str:
     text = f"{e.rate_hz:g} Hz, {e.method.replace('_', '-')} observer"
     changed = [f"{name} {getattr(e, name):g} {unit}" for name, _, unit in ESTIMATOR_TUNING
                if getattr(e, name) != getattr(default, name)]
+    text += (", the trailer's load weighed by its bellows on each drive" if e.trailer_load == "adopt"
+             else ", the trailer's load as configured (a mismatch with the bellows is a fault)")
     return text + (f"; tuned: {', '.join(changed)}" if changed else "")
 
 

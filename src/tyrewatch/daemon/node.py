@@ -80,6 +80,7 @@ class Daemon:
         self.late_frames = 0  # reached the loop after the cycle they belong to had run
         self._reported_drops = 0  # kernel receive-buffer drops already warned about
         self._reported_restarts = (0, 0)  # the estimator's (differentiator, observer) restarts, warned
+        self._reported_weighing = (0, "")  # the estimator's trailer adoptions and refusal, said
         self._ready_sent = False
         self._status_text = ""
         self._log_error: str | None = None
@@ -234,6 +235,7 @@ class Daemon:
                         drops - self._reported_drops, drops)
             self._reported_drops = drops
         self._warn_restarts()
+        self._say_trailer()
         return {"loop": self._loop_figures(), "j1939": self.node.diagnostics(),
                 "bus": {"state": link.state, "problem": link.problem, **link.counters,
                         "error_frames": dict(link.errors)}}
@@ -248,6 +250,22 @@ class Daemon:
                         "observer %d time(s) in the last report period (estimator.differentiator_restarts "
                         "and observer_restarts in /diagnostics; DM1 names the inputs found erratic)", d, o)
             self._reported_restarts = now
+
+    def _say_trailer(self) -> None:
+        """The trailer's weighing by its bellows (estimator/payload.py), when it changed
+        what the estimator computes with, or refused a load that fits no trailer."""
+        est = self.pipeline.estimator
+        now = (est.trailer_adoptions, est.trailer_refused)
+        if now == self._reported_weighing:
+            return
+        if now[0] != self._reported_weighing[0]:
+            rp = est.p.rigid
+            log.info("the trailer weighed by its bellows: %.0f kg, CoG %.2f m behind the king pin; "
+                     "adopted (estimator.trailer_mass in /diagnostics)", rp.m2, rp.lft)
+        elif now[1]:
+            log.warning("the trailer weighed by its bellows does not fit the configured tractor (%s): "
+                        "not adopted, the config's masses are judged as configured", now[1])
+        self._reported_weighing = now
 
     def _write_log(self) -> None:
         """The cycle's records, after its frames went out (see DeferredLog)."""

@@ -17,7 +17,7 @@ from typing import Any, cast
 import numpy as np
 
 from tyrewatch.estimator import dynamics as dyn
-from tyrewatch.estimator import validity
+from tyrewatch.estimator import payload, validity
 from tyrewatch.estimator.differentiator import GATE_TOL_X1, RESET_X1, SIGMA_X1, SuperTwistingDifferentiator
 from tyrewatch.estimator.filters import FilteredDifference
 from tyrewatch.estimator.inputs import GROUPS, KMH, InputMap, InputState, Signal, _mean, _mean2
@@ -28,13 +28,14 @@ from tyrewatch.estimator.observer import (
     least_squares,
     row_scale,
 )
-from tyrewatch.estimator.plausibility import Plausibility
+from tyrewatch.estimator.plausibility import MOVING, Plausibility
 from tyrewatch.estimator.roll import RollEstimator
 from tyrewatch.estimator.vertical import (
     AXLE_NAMES,
     P_ATM,
     ROUGH_ROAD_PA,
     AxleArrays,
+    BellowPressureFilter,
     RolloverMonitor,
     VerticalForces,
 )
@@ -106,6 +107,9 @@ class EstimatorParams:
     smo_k_min: float = 2.0e5
     smo_k_rel: float = 25.0
     smo_tau: float = 0.02
+    # The trailer's load: "adopt" the one the bellows weigh when it is not this config's
+    # (payload.py), or "config": a mismatch is a fault (for a truck weighed per trip).
+    trailer_load: str = "adopt"
 
     @classmethod
     def from_config(cls, cfg: Any, **overrides: Any) -> EstimatorParams:
@@ -176,7 +180,6 @@ class Estimator:
 
     def __init__(self, p: EstimatorParams,
                  differentiator: Callable[[int], Any] | None = None):
-        self.p = p
         rp = p.rigid
         self.inputs = InputState()
         self.map = InputMap(rp.rw, rp.rwt, tuple(a.brake_gain for a in p.axles))
@@ -198,6 +201,24 @@ class Estimator:
                               else (lambda n: SuperTwistingDifferentiator(n, SIGMA_X1, reset_error=RESET_X1)))
         self.diff = differentiator(5)
         self._last_used = [-math.inf] * 5
+        self.t: float | None = None
+        self.observer_restarts = 0
+        # The trailer's load (payload.py): weighed by the bellows while this is set (from
+        # the start and after each standstill), and adopted when it is not the params'.
+        self._weighing = p.trailer_load == "adopt"
+        self._standstill_since = -math.inf
+        self.trailer_adoptions = 0
+        self.trailer_weighed: payload.TrailerLoad | None = None
+        self.trailer_refused = ""  # why the last weighing was not adopted ("" if it was, or none)
+        self.trailer_weighing = TRAILER_WEIGHING if self._weighing else TRAILER_CONFIGURED
+        self._build(p, None)
+
+    def _build(self, p: EstimatorParams, bellow_filter: BellowPressureFilter | None) -> None:
+        """Everything the vehicle's parameters shape, from ``p``: at the start, and again
+        when the trailer's load is adopted (then the inputs, the differentiator and the
+        bellow filter, which the parameters do not shape, carry on)."""
+        self.p = p
+        rp = p.rigid
         self.scale = row_scale(rp)
         self.square = dyn.SquareSystem(rp, p.tyre_trail)
         scale_sq = [float(self.scale[k]) for k in dyn.SQUARE_ROWS]
@@ -222,10 +243,10 @@ class Estimator:
         # damper term on the axles whose config gives spring_rate and damper rates).
         self.vertical = VerticalForces(AxleArrays.from_config(p.axles, rp.rw, rp.rwt),
                                        split="slip", monitor=RolloverMonitor(),
-                                       cornering_coefficient=p.cornering_coefficient)
+                                       cornering_coefficient=p.cornering_coefficient,
+                                       filter_=bellow_filter)
         self._bias_1 = AccelBias()
         self._bias_t = AccelBias()
-        self.t: float | None = None
         self.state = State.STARTING
         self.condition = math.nan
         # Constant for the vehicle, so computed once (the same expressions step used).
@@ -250,7 +271,6 @@ class Estimator:
         # storm) wind the integral up to 10⁷ and more, which it unwinds at only k3 per
         # second: the estimate stayed *converging* for 10 s of clean frames after one.
         self._observer_limits = (self._weight, 5.0 * self._weight)
-        self.observer_restarts = 0
         self._roughness: list[float] = []  # the bellow filter's per axle, this cycle (Pa)
 
     # ------------------------------------------------------------------ inputs
@@ -495,6 +515,9 @@ class Estimator:
     def step(self, t: float) -> Estimate:
         if self._bellow_queue:
             self._feed_bellows()
+        if self.p.trailer_load == "adopt":
+            # Before anything reads the params: an adoption rebuilds them.
+            self._weigh_trailer(t)
         p, rp = self.p, self.p.rigid
         dt = 1.0 / p.rate_hz if self.t is None else max(t - self.t, 1e-4)
         # Cycle times are epoch seconds, good to ~0.2 µs as floats: a nominal step comes
@@ -578,6 +601,48 @@ class Estimator:
                          "roll_gradient_tractor": roll1.gradient, "roll_gradient_trailer": roll2.gradient,
                          **self._check_diagnostics()})
 
+    def _weigh_trailer(self, t: float) -> None:
+        """The trailer as the bellows weigh it (payload.py), once each group's load
+        average holds ``payload.ADOPT_AFTER`` of data from the start, or from moving off
+        after a standstill of ``payload.STANDSTILL_S``: adopted if it differs from the
+        params' and is a plausible trailer; if it is not, the load check judges as before
+        (a mismatch is a fault)."""
+        chk = self.checks
+        speed = chk.speed
+        if math.isfinite(speed):
+            if speed < MOVING:
+                if self._standstill_since == -math.inf:
+                    self._standstill_since = t
+            else:
+                if -math.inf < self._standstill_since <= t - payload.STANDSTILL_S:
+                    self._weighing = True
+                    self.trailer_weighing = TRAILER_WEIGHING
+                    chk.restart_loads()
+                self._standstill_since = -math.inf
+        if not self._weighing or min(chk.load_seconds, default=0.0) < payload.ADOPT_AFTER:
+            return
+        self._weighing = False
+        self.trailer_weighing = TRAILER_CONFIGURED
+        loads = chk.measured_loads()
+        if loads is None:
+            return
+        rp = self.p.rigid
+        load = payload.weigh(*loads, rp)
+        self.trailer_weighed = load
+        own = sum(a.mass for a in self.p.axles if a.unit == 1)
+        why = payload.implausible(load, rp, own)
+        self.trailer_refused = why or ""
+        if why is not None:
+            self.trailer_weighing = TRAILER_REFUSED
+            return
+        if not payload.differs(load, rp):
+            return
+        rejected = chk.rejected_frames
+        self._build(payload.adapted_params(self.p, load.mass, load.hitch_to_cog), self.vertical.filter)
+        self.checks.rejected_frames = rejected
+        self.trailer_adoptions += 1
+        self.trailer_weighing = TRAILER_ADOPTED
+
     def restarts(self) -> tuple[int, int]:
         """(differentiator signals, observer) restarted on inputs no truck makes, since start
         (the filtered-difference peer's differentiator never restarts)."""
@@ -600,6 +665,12 @@ class Estimator:
         for name, x in zip(ROUGHNESS_NAMES, self._roughness, strict=True):
             out[name] = x * 1e-3
         out["rough_road"] = float(chk.rough_road)
+        # The trailer the forces are computed with (the config's, or the bellows' since
+        # an adoption), and how many times it was adopted.
+        out["trailer_mass"] = self.p.rigid.m2
+        out["trailer_hitch_to_cog"] = self.p.rigid.lft
+        out["trailer_adoptions"] = float(self.trailer_adoptions)
+        out["trailer_weighing"] = float(self.trailer_weighing)
         return out
 
     def _derivatives(self, sig: Mapping[str, Signal], t: float, dt: float) -> tuple[list[float], list[float]]:
@@ -717,7 +788,10 @@ class Estimator:
         if self.state in _UNCONVERGED_STATES or not ready:
             self._converged = False
         # The masses are judged against the bellows after LOAD_WARMUP: not valid before.
-        if ready and small and self._differentiator_converged() and chk.loads_judged:
+        # While the trailer is being weighed (``_weigh_trailer``), masses the bellows
+        # contradict are not yet a fault, but nothing is valid with them.
+        if ready and small and self._differentiator_converged() and chk.loads_judged and (
+                chk.loads_ok or not self._weighing):
             self._converged = True
         # A gate must fail for 0.1 s to count: a pothole spikes the wheel rows for a
         # cycle or two without the estimate being wrong.
@@ -729,7 +803,7 @@ class Estimator:
         finite = out is not None and _fed_finite(blank, out)
         # Masses that the bellows contradict make every force wrong: fault, nothing valid.
         level = self.validity.update(t, st.seen_all(), blank, self._converged, plausible, finite,
-                                     chk.loads_ok)
+                                     chk.loads_ok or self._weighing)
         self.state = _STATES[level]
         return self.state, stale, validity.outputs_valid(self.state, blank)
 
@@ -816,11 +890,16 @@ _GATE_TOL = GATE_TOL_X1.tolist()
 _ALL_REQUIRED: Mapping[str, bool] = {}
 #: EstimatorParams fields a config's [estimator] table may set (config.EstimatorConfig).
 _TUNING_KEYS = ("method", "roll_gradient", "tyre_trail", "cornering_coefficient", "observer_k1",
-                "observer_k3", "smo_k_min", "smo_k_rel", "smo_tau")
+                "observer_k3", "smo_k_min", "smo_k_rel", "smo_tau", "trailer_load")
 #: What each unit's bias learning (roll, accelerometers) needs: its yaw rate and wheels;
 #: then what each unit's roll from the springs needs: its bellows.
 _ALL_GROUP_BITS = sum(1 << b for b in validity.BIT.values())
 _LOAD_RATIO_NAMES = ("load_ratio_front", "load_ratio_rear", "load_ratio_trailer")
+#: The diagnostics' ``trailer_weighing``: being weighed; as configured (the weighing found
+#: the config's load, or weighing is off); the weighed load adopted; refused (the loads fit
+#: no trailer with the configured tractor: ``Estimator.trailer_refused`` says why, and the
+#: load check judges the config's masses as before).
+TRAILER_WEIGHING, TRAILER_CONFIGURED, TRAILER_ADOPTED, TRAILER_REFUSED = 0, 1, 2, 3
 #: The diagnostics' road roughness per axle (kPa), INTERFACE.md's axle order.
 ROUGHNESS_NAMES = tuple(f"bellow_roughness_{a}" for a in AXLE_NAMES)
 #: Bellow roughness (kPa) from which an axle's road counts as rough (the damper term's gate).

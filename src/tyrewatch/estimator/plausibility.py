@@ -245,6 +245,8 @@ class Plausibility:
             for idx, static in zip(groups, static_loads, strict=True) if idx and static > 0)
         self.load_ratio = [_NAN] * len(self._load_terms)
         self._load_n = [0] * len(self._load_terms)
+        self.load_seconds = [0.0] * len(self._load_terms)  # of bellow data in each average
+        self._static_loads = static_loads
         self.loads_judged = False
         # The frames' side.
         self._last_time: dict[str, float] = {}
@@ -734,6 +736,7 @@ class Plausibility:
                     ratio[i], counts[i] = _NAN, 0
                 continue
             counts[i] += 1
+            self.load_seconds[i] += dt
             # A plain mean at first (the first samples of a rough road are not the load),
             # then an exponential one with LOAD_TAU.
             a = max(1.0 / counts[i], dt / (LOAD_TAU + dt))
@@ -741,6 +744,26 @@ class Plausibility:
             ratio[i] = x if not math.isfinite(ratio[i]) else ratio[i] + a * (x - ratio[i])
             if counts[i] * dt >= LOAD_WARMUP:
                 self.loads_judged = True
+
+    @property
+    def speed(self) -> float:
+        """The wheels' median speed at the last ``update``, m/s (NaN without wheels)."""
+        return self._speed_now
+
+    def measured_loads(self) -> tuple[float, float, float] | None:
+        """The static loads (N) of the front axle, the drive axle and the trailer's axles
+        as the bellows carry them (the load averages), or None without all three."""
+        if len(self.load_ratio) != 3:
+            return None
+        front, rear, group = (r * s for r, s in zip(self.load_ratio, self._static_loads, strict=True))
+        return front, rear, group
+
+    def restart_loads(self) -> None:
+        """Forget the load averages: the next ones weigh the train afresh (after a
+        standstill, where it may have been loaded)."""
+        n = len(self._load_terms)
+        self.load_ratio, self._load_n, self.load_seconds = [_NAN] * n, [0] * n, [0.0] * n
+        self.loads_ok = True
 
     def _loads_consistent(self, dt: float) -> bool:
         # Hysteresis: a load near the tolerance on a rough road must not flicker the state.
