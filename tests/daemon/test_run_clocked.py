@@ -112,10 +112,10 @@ _channels = itertools.count()
 
 def run_daemon(folder: Path, tmp_path: Path, frames: list[can.Message], cycles: int,
                log_factory: Callable[..., Any] | None = None, on_world: Callable[[World], None] | None = None,
-               **world_options: Any) -> tuple[Daemon, World]:
+               vehicle: Path | None = None, **world_options: Any) -> tuple[Daemon, World]:
     config_path = tmp_path / "vehicle.toml"
     config_path.write_text(f'[bus]\ninterface = "virtual"\nchannel = "clocked-{next(_channels)}"\n'
-                           + (folder / "vehicle.toml").read_text())
+                           + (vehicle or folder / "vehicle.toml").read_text())
     world = World(frames, **world_options)
     if on_world is not None:
         on_world(world)
@@ -377,6 +377,53 @@ def test_garbage_inputs_are_reported_and_estimation_recovers(drive, tmp_path: Pa
     assert last["differentiator_restarts"] > 0, last
     forces = forces_of(daemon.log.paths[0])
     assert forces[max(forces)]["state"] == "valid"
+
+
+def test_a_trailer_loaded_otherwise_is_weighed_said_and_replayed_alike(drive, tmp_path: Path, caplog) -> None:
+    """dlc's full trailer (30 000 kg) under the part-load config (19 550 kg): the daemon
+    says what the bellows weighed, /diagnostics carries it, the estimate is valid, and the
+    replay of its log rebuilds the estimator at the same cycle (live = replay)."""
+    folder, frames = drive
+    with caplog.at_level("INFO", logger="tyrewatch"):
+        daemon, _ = run_daemon(folder, tmp_path, frames, 500,
+                               vehicle=Path(__file__).parents[2] / "config" / "step_steer.toml")
+    said = [r.getMessage() for r in caplog.records if "weighed by its bellows" in r.getMessage()]
+    assert len(said) == 1 and said[0].endswith(" kg, CoG 5.64 m behind the king pin; adopted "
+                                                "(estimator.trailer_mass in /diagnostics)"), said
+    kg = float(said[0].split(": ")[1].split(" kg")[0])
+    assert abs(kg - 30000.0) < 30.0, said  # the smooth road's weighing: within 0.1 %
+    path = daemon.log.paths[0]
+    last = [body for _, _, body in iter_messages(path, ["/diagnostics"], ReadStats())][-1]["estimator"]
+    assert last["trailer_weighing"] == 2 and last["trailer_adoptions"] == 1
+    assert abs(last["trailer_mass"] - 30000.0) < 30.0, last
+    live = forces_of(path)
+    assert live[max(live)]["state"] == "valid"
+    replayed = dict(replay_frames(iter_frames(path, ReadStats()), Pipeline(daemon.config, transmit=False)))
+    common = sorted(set(live) & set(replayed))
+    assert len(common) > 400
+    for t in common:
+        e = replayed[t]
+        assert live[t]["state"] == STATES[int(e.state)], t
+        v = e.values["fy_hitch"]
+        assert live[t]["fy_hitch"] == (None if v is None else float(f"{v:.12g}")), t
+
+
+def test_loads_that_fit_no_trailer_are_refused_with_a_warning(drive, tmp_path: Path, caplog) -> None:
+    """A tractor 20 % heavier in the config than on the road: the weighing refuses what
+    it finds and says why; the load check's fault follows, as before the weighing."""
+    folder, frames = drive
+    vehicle = tmp_path / "heavier.toml"
+    text = (folder / "vehicle.toml").read_text()
+    assert text.count("mass = 8000.0") == 1
+    vehicle.write_text(text.replace("mass = 8000.0", "mass = 9600.0"))
+    with caplog.at_level("WARNING", logger="tyrewatch"):
+        daemon, _ = run_daemon(folder, tmp_path, frames, 300, vehicle=vehicle)
+    said = [r.getMessage() for r in caplog.records if "weighed by its bellows" in r.getMessage()]
+    assert said == ["the trailer weighed by its bellows does not fit the configured tractor (the tractor's "
+                    "front axle carries -15 % of what its mass implies): not adopted, the config's masses "
+                    "are judged as configured"], said
+    forces = forces_of(daemon.log.paths[0])
+    assert forces[max(forces)]["state"] == "fault"
 
 
 def test_a_clean_drive_restarts_nothing(normal) -> None:
