@@ -336,6 +336,13 @@ def test_estimates_are_what_tyrewatch_replay_writes(fleet: Fleet, batch: Batch, 
                           r["state"]]) for r in table.to_pylist()]
         assert mine == lines[1:], row["source"]
         assert row["cycles"] == len(mine)
+        assert row["trailer_mass"] == table.column("trailer_mass")[-1].as_py()
+    # One config (dlc's full trailer) for every trip: step_steer's part load is weighed
+    # by its bellows and adopted (estimator/payload.py); dlc's is the config's.
+    by_truck = {r["truck"]: r for r in batch.rows if r["truck"] in SCENARIOS}
+    assert (by_truck["dlc"]["trailer_mass"], by_truck["dlc"]["trailer_adopted"]) == (30000.0, False)
+    assert by_truck["step_steer"]["trailer_adopted"] is True
+    assert by_truck["step_steer"]["trailer_mass"] == pytest.approx(19550.0, rel=1e-3)
 
 
 def test_each_fault_is_a_row_with_its_reason(fleet: Fleet, batch: Batch):

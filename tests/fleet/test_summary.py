@@ -51,6 +51,19 @@ def test_every_field_is_in_the_row_and_times_are_whole_periods():
     assert row["valid_pct"] == 100.0
 
 
+def test_the_trailer_the_trip_ran_with():
+    """The last cycle's trailer mass, and whether the bellows' weighing replaced the
+    config's (estimator/payload.py adopts at ≈ 1 s); estimates from before the weighing
+    have no such column."""
+    kept = trip_summary(columns(200, trailer_mass=30_000.0), PERIOD_NS, limits())
+    assert (kept["trailer_mass"], kept["trailer_adopted"]) == (30_000.0, False)
+    weighed = np.r_[np.full(101, 30_000.0), np.full(99, 19_550.0)]
+    adopted = trip_summary(columns(200, trailer_mass=weighed), PERIOD_NS, limits())
+    assert (adopted["trailer_mass"], adopted["trailer_adopted"]) == (19_550.0, True)
+    old = trip_summary(columns(200), PERIOD_NS, limits())
+    assert old["trailer_mass"] is None and old["trailer_adopted"] is None
+
+
 def test_wear_index_is_the_fourth_power_of_load_over_fref_times_dt():
     # front axle: 1 s at Fref, then 0.5 s at 2 Fref → 1 × 1.0 + 16 × 0.5 = 9 s;
     # the distance-weighted figure at 10 m/s: 9 s × 10 m/s = 90 m = 0.09 km.

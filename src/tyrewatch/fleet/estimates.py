@@ -10,8 +10,10 @@ Columns (truth.csv's names where it has them): ``time_ns`` (int64, the cycle's t
 the 20 estimates in truth.csv's order (float64, N or plain ratio; null when not valid,
 as the CSV's empty field), ``state`` (the TFE_STATUS state name), and two the CSV does
 not carry: ``rollover`` (int8, TFE_STATUS's rollover field: 0 none, 1 caution,
-2 warning) and ``speed`` (float64, m/s: the mean front wheel speed from HRW that the
-estimator holds, null while HRW is stale), which distances are computed from.
+2 warning), ``speed`` (float64, m/s: the mean front wheel speed from HRW that the
+estimator holds, null while HRW is stale), which distances are computed from, and
+``trailer_mass`` (float64, kg: the trailer the estimator computes with, the config's or,
+once adopted, the one its bellows weighed: docs/model.md § 4).
 """
 
 from __future__ import annotations
@@ -39,7 +41,7 @@ SCHEMA = pa.schema(
     [pa.field("time_ns", pa.int64(), nullable=False)]
     + [pa.field(n, pa.float64()) for n in ESTIMATE_NAMES]
     + [pa.field("state", pa.string(), nullable=False), pa.field("rollover", pa.int8(), nullable=False),
-       pa.field("speed", pa.float64())])
+       pa.field("speed", pa.float64()), pa.field("trailer_mass", pa.float64())])
 _HRW = 1 << STALE_BIT["HRW"]
 _STATE_NAMES = pa.array(STATES)
 
@@ -113,6 +115,7 @@ class _Writer:
         self.state = array("b")
         self.rollover = array("b")
         self.speed = array("d")
+        self.trailer_mass = array("d")
 
     def row(self, t_ns: int, e: Estimate, speed: float) -> None:
         self.t.append(t_ns)
@@ -124,6 +127,7 @@ class _Writer:
         self.state.append(int(e.state))
         self.rollover.append(int(e.rollover))
         self.speed.append(speed)
+        self.trailer_mass.append(e.diagnostics.get("trailer_mass", nan))
         if len(self.t) >= ROWS_PER_GROUP:
             self._flush()
 
@@ -133,7 +137,8 @@ class _Writer:
         columns = [pa.array(np.frombuffer(self.t, dtype=np.int64))]
         columns += [_nullable(c) for c in self.values]
         columns += [_STATE_NAMES.take(pa.array(np.frombuffer(self.state, dtype=np.int8))),
-                    pa.array(np.frombuffer(self.rollover, dtype=np.int8)), _nullable(self.speed)]
+                    pa.array(np.frombuffer(self.rollover, dtype=np.int8)), _nullable(self.speed),
+                    _nullable(self.trailer_mass)]
         self.file.write_batch(pa.record_batch(columns, schema=SCHEMA))
         self.rows += len(self.t)
         self._clear()

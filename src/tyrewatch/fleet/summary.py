@@ -55,6 +55,9 @@ def _trip_fields() -> tuple[Field, ...]:
         Field("duration_s", "float", "s", "cycles × period"),
         Field("distance_m", "float", "m", "Σ speed × period over the cycles with a speed"),
         Field("valid_pct", "float", "%", "share of cycles in the valid state"),
+        Field("trailer_mass", "float", "kg", "the trailer's mass at the last cycle: the config's, or as its "
+              "bellows weighed it"),
+        Field("trailer_adopted", "bool", "", "whether the bellows' weighing replaced the config's trailer"),
     ]
     for u in UNITS:
         f += [Field(f"peak_ltr_{u}", "float", "", f"ltr_{u} at its largest magnitude (signed)"),
@@ -137,6 +140,11 @@ def trip_summary(columns: Mapping[str, np.ndarray], period_ns: int, limits: Limi
     moving = np.isfinite(speed)
     out["distance_m"] = float(speed[moving].sum() * dt)
     out["valid_pct"] = 100.0 * np.count_nonzero(np.asarray(columns["state"]) == "valid") / n
+    # Estimates written before the trailer was weighed have no such column: None.
+    mass = col("trailer_mass") if "trailer_mass" in columns else np.full(1, np.nan)
+    if np.isfinite(mass[-1]):
+        out["trailer_mass"] = float(mass[-1])
+        out["trailer_adopted"] = bool(np.any(mass != mass[0]))
 
     worst = np.full(n, np.nan)
     for u in UNITS:
