@@ -169,6 +169,21 @@ def test_weighed_from_the_start_and_again_after_a_standstill_only():
     assert (est.trailer_adoptions, est.p.rigid.m2) == (2, pytest.approx(FULL.rigid.m2))
 
 
+def test_a_weighing_without_the_trailers_bellows_gives_up():
+    """Until the weighing decides, a mismatch is not yet a fault; without one group's
+    bellows it would never decide, so after WEIGH_TIMEOUT_S the config stands and the
+    load check judges it (a fault, if the tractor's axles disagree with it)."""
+    est = Estimator(FULL)
+    est.checks._speed_now = 15.0
+    est._weigh_trailer(0.0)
+    est.checks.load_seconds = [5.0, 5.0, 0.0]
+    est._weigh_trailer(payload.WEIGH_TIMEOUT_S - 0.01)
+    assert est.trailer_weighing == TRAILER_WEIGHING and est._weighing
+    est._weigh_trailer(payload.WEIGH_TIMEOUT_S)
+    assert est.trailer_weighing == TRAILER_CONFIGURED and not est._weighing
+    assert est.trailer_adoptions == 0
+
+
 def test_the_config_mode_never_weighs():
     est = Estimator(dataclasses.replace(FULL, trailer_load="config"))
     assert est.trailer_weighing == TRAILER_CONFIGURED

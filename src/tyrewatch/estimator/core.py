@@ -207,6 +207,7 @@ class Estimator:
         # the start and after each standstill), and adopted when it is not the params'.
         self._weighing = p.trailer_load == "adopt"
         self._standstill_since = -math.inf
+        self._weighing_since = math.nan  # the first cycle of this weighing
         self.trailer_adoptions = 0
         self.trailer_weighed: payload.TrailerLoad | None = None
         self.trailer_refused = ""  # why the last weighing was not adopted ("" if it was, or none)
@@ -616,10 +617,20 @@ class Estimator:
             else:
                 if -math.inf < self._standstill_since <= t - payload.STANDSTILL_S:
                     self._weighing = True
+                    self._weighing_since = math.nan
                     self.trailer_weighing = TRAILER_WEIGHING
                     chk.restart_loads()
                 self._standstill_since = -math.inf
-        if not self._weighing or min(chk.load_seconds, default=0.0) < payload.ADOPT_AFTER:
+        if not self._weighing:
+            return
+        if self._weighing_since != self._weighing_since:
+            self._weighing_since = t
+        if min(chk.load_seconds, default=0.0) < payload.ADOPT_AFTER:
+            if t - self._weighing_since >= payload.WEIGH_TIMEOUT_S:
+                # A group's bellows never judged (missing, or in doubt): the config's
+                # masses stand, and the load check judges what it can, as before.
+                self._weighing = False
+                self.trailer_weighing = TRAILER_CONFIGURED
             return
         self._weighing = False
         self.trailer_weighing = TRAILER_CONFIGURED

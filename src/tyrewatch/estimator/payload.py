@@ -58,6 +58,9 @@ COG_RANGE = (0.2, 0.98)
 #: s at standstill after which the next drive weighs the trailer again (loading and
 #: unloading happen there; a traffic light's stop is weighed again and, unchanged, kept).
 STANDSTILL_S = 20.0
+#: s after which a weighing that has not got its 1 s of every group's bellows gives up
+#: (a trailer without bellow data): until then a load mismatch is not yet a fault.
+WEIGH_TIMEOUT_S = 10.0
 
 
 @dataclass(frozen=True)
