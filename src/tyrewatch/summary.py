@@ -118,7 +118,8 @@ class Summary:
         return (t_ns - (self.first_ns or 0)) / 1e9
 
     def lines(self) -> list[str]:
-        """The estimate part of the report: validity, stale inputs, rough road, peaks (≤ 14 lines)."""
+        """The estimate part of the report: validity, stale inputs, rough road, the trailer
+        weighed, peaks (≤ 16 lines)."""
         if not self.cycles:
             return ["  estimator    no cycle ran"]
         others = ", ".join(f"{s.name.lower()} {100 * self.fraction(self.states[s]):.1f} %"
