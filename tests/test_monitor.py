@@ -88,6 +88,16 @@ def test_once_prints_the_state_at_the_end_of_a_recording(drive: Path) -> None:
                  "fifth wheel"):
         assert text in out
     assert "n/a" not in out  # valid: every estimate shown
+    assert "trailer 30.0 t, CoG 5.64 m behind the king pin (the config's)" in out
+
+
+def test_once_shows_the_trailer_its_bellows_weighed(drive: Path) -> None:
+    """dlc's full trailer under the part-load config: weighed and adopted at ≈ 1 s
+    (estimator/payload.py), and the header says so."""
+    config = Path(__file__).parents[1] / "config" / "step_steer.toml"
+    code, out, _ = monitor("--config", str(config), "--replay", str(drive / "drive.log"), "--once")
+    assert code == 0 and "state VALID" in out
+    assert "trailer 30.0 t, CoG 5.64 m behind the king pin, as its bellows weighed it" in out
 
 
 def test_snapshot_figures_are_the_pipelines(drive: Path, frames: list[can.Message]) -> None:

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import can
 
+from tyrewatch.estimator.core import TRAILER_ADOPTED, TRAILER_REFUSED, TRAILER_WEIGHING, Estimator
 from tyrewatch.j1939.codec import INPUT_GROUPS, ROLLOVER_WARNINGS, STALE_BIT, STATES, database
 from tyrewatch.names import OUTPUT_NAMES
 from tyrewatch.pipeline import Pipeline
@@ -79,6 +80,7 @@ class Snapshot:
     frames: int
     cycles: int
     note: str | None
+    trailer: str = ""  # the trailer the estimator computes with (weighed by its bellows or not)
 
     def estimate(self, name: str) -> float | None:
         return dict(self.estimates)[name]
@@ -151,7 +153,22 @@ class MonitorState:
         elapsed = t - self._first if t is not None and self._first is not None else 0.0
         return Snapshot(self.source, t, max(elapsed, 0.0), state, rollover,
                         tuple(g for g, bit in STALE_BIT.items() if stale_bits >> bit & 1), tuple(lines),
-                        estimates, tuple(others), p.frames_received, p.cycles, note)
+                        estimates, tuple(others), p.frames_received, p.cycles, note,
+                        trailer_text(p.estimator))
+
+
+def trailer_text(est: Estimator) -> str:
+    """The trailer's load as the estimator holds it (estimator/payload.py)."""
+    rp = est.p.rigid
+    load = f"{rp.m2 / 1000:.1f} t, CoG {rp.lft:.2f} m behind the king pin"
+    w = est.trailer_weighing
+    if w == TRAILER_WEIGHING:
+        return f"trailer {load} (the config's), being weighed by its bellows"
+    if w == TRAILER_ADOPTED:
+        return f"trailer {load}, as its bellows weighed it"
+    if w == TRAILER_REFUSED:
+        return f"trailer {load} (the config's): the bellows' loads fit no trailer under this tractor"
+    return f"trailer {load} (the config's)"
 
 
 def _finite(x: float | None) -> float | None:

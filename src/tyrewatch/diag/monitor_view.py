@@ -50,6 +50,8 @@ def header(s: Snapshot) -> Panel:
                          ("state ", ""), (s.state.upper(), STATE_STYLE.get(s.state, "")), "  ",
                          ("rollover ", ""), (s.rollover.upper(), ROLLOVER_STYLE.get(s.rollover, "")))
     lines: list[RenderableType] = [line]
+    if s.trailer:
+        lines.append(Text(s.trailer))
     if s.stale:
         lines.append(Text(f"stale inputs: {', '.join(s.stale)}", style="bold yellow"))
     if s.note:
