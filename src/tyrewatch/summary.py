@@ -62,6 +62,7 @@ class Summary:
         self.trailer_configured: tuple[float, float] | None = None
         self.trailer_events: list[tuple[int, int, float, float]] = []
         self._trailer_state = -1
+        self._trailer_adoptions = 0.0
 
     def add(self, t_ns: int, estimate: Estimate) -> None:
         """One estimator cycle at ``t_ns``."""
@@ -77,7 +78,8 @@ class Summary:
                     self.stale_cycles[group] += 1
         diagnostics = estimate.diagnostics
         weighing = diagnostics.get("trailer_weighing")
-        if weighing is not None and weighing != self._trailer_state:
+        if weighing is not None and (weighing != self._trailer_state
+                                     or diagnostics.get("trailer_adoptions") != self._trailer_adoptions):
             self._note_trailer(t_ns, int(weighing), diagnostics)
         for name in ROUGHNESS_NAMES:
             if diagnostics.get(name, 0.0) > ROUGH_ROAD_KPA:
@@ -93,11 +95,15 @@ class Summary:
     def _note_trailer(self, t_ns: int, state: int, diagnostics: Mapping[str, float]) -> None:
         mass = diagnostics.get("trailer_mass", math.nan)
         lft = diagnostics.get("trailer_hitch_to_cog", math.nan)
+        adoptions = diagnostics.get("trailer_adoptions", 0.0)
         if self.trailer_configured is None:
             self.trailer_configured = (mass, lft)
-        if state in (TRAILER_ADOPTED, TRAILER_REFUSED):
-            self.trailer_events.append((t_ns, state, mass, lft))
-        self._trailer_state = state
+        # An adoption is a new count; a refusal a new state (a weighing that keeps the
+        # trailer adopted before returns to "adopted" without a new count).
+        if adoptions != self._trailer_adoptions or (state == TRAILER_REFUSED != self._trailer_state):
+            self.trailer_events.append((t_ns, TRAILER_ADOPTED if adoptions != self._trailer_adoptions
+                                        else TRAILER_REFUSED, mass, lft))
+        self._trailer_state, self._trailer_adoptions = state, adoptions
 
     @property
     def seconds(self) -> float:

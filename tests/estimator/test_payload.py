@@ -171,15 +171,19 @@ def test_weighed_from_the_start_and_again_after_a_standstill_only():
 
 def test_a_weighing_without_the_trailers_bellows_gives_up():
     """Until the weighing decides, a mismatch is not yet a fault; without one group's
-    bellows it would never decide, so after WEIGH_TIMEOUT_S the config stands and the
-    load check judges it (a fault, if the tractor's axles disagree with it)."""
+    bellows it would never decide, so once the others hold WEIGH_TIMEOUT_S of data more
+    the config stands and the load check judges it (a fault, if the tractor's axles
+    disagree with it)."""
     est = Estimator(FULL)
     est.checks._speed_now = 15.0
-    est._weigh_trailer(0.0)
-    est.checks.load_seconds = [5.0, 5.0, 0.0]
-    est._weigh_trailer(payload.WEIGH_TIMEOUT_S - 0.01)
+    est.checks.load_seconds = [0.5, 0.5, 0.5]
+    est._weigh_trailer(60.0)  # a minute of accelerating gathers little: still weighing
     assert est.trailer_weighing == TRAILER_WEIGHING and est._weighing
-    est._weigh_trailer(payload.WEIGH_TIMEOUT_S)
+    est.checks.load_seconds = [payload.WEIGH_TIMEOUT_S - 0.1, payload.WEIGH_TIMEOUT_S - 0.1, 0.0]
+    est._weigh_trailer(61.0)
+    assert est.trailer_weighing == TRAILER_WEIGHING and est._weighing
+    est.checks.load_seconds = [payload.WEIGH_TIMEOUT_S, payload.WEIGH_TIMEOUT_S, 0.0]
+    est._weigh_trailer(62.0)
     assert est.trailer_weighing == TRAILER_CONFIGURED and not est._weighing
     assert est.trailer_adoptions == 0
 

@@ -16,13 +16,15 @@ HELP = "simulate a bundled manoeuvre and write drive.log, drive.mcap, truth.csv,
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    from tyrewatch.sim.scenarios import SCENARIOS
+    from tyrewatch.sim.scenarios import EXTRA, SCENARIOS, SIMULATED
 
     p = sub.add_parser("simulate", help=HELP, description=HELP + ".",
                        epilog="scenarios: " + "; ".join(
-                           f"{s.name}: {s.description}" for s in SCENARIOS.values()))
-    p.add_argument("scenario", choices=sorted(SCENARIOS), metavar="SCENARIO",
-                   help="one of: " + ", ".join(sorted(SCENARIOS)))
+                           f"{s.name}: {s.description}" for s in SCENARIOS.values())
+                       + "; not bundled (no config/ file, no accuracy target): " + "; ".join(
+                           f"{s.name}: {s.description}" for s in EXTRA.values()))
+    p.add_argument("scenario", choices=sorted(SIMULATED), metavar="SCENARIO",
+                   help="one of: " + ", ".join(sorted(SIMULATED)))
     p.add_argument("--out", required=True, type=Path, metavar="DIR",
                    help="output folder (created if missing; its four files are replaced)")
     p.add_argument("--duration", type=float, metavar="S",
@@ -41,10 +43,10 @@ def run(args: argparse.Namespace) -> int:
     from tyrewatch.cli import UsageError
     from tyrewatch.sim import output
     from tyrewatch.sim.run import DT, simulate
-    from tyrewatch.sim.scenarios import PREROLL, SCENARIOS
+    from tyrewatch.sim.scenarios import PREROLL, SIMULATED
     from tyrewatch.sim.sensors import encode_frames
 
-    scenario = SCENARIOS[args.scenario]
+    scenario = SIMULATED[args.scenario]
     if args.duration is not None and not (math.isfinite(args.duration) and 1.0 <= args.duration <= 600.0):
         raise UsageError(f"--duration {args.duration}: must be between 1 and 600 s")
     if args.speed is not None and not (math.isfinite(args.speed) and 20.0 <= args.speed <= 110.0):

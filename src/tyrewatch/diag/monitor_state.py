@@ -167,7 +167,7 @@ def trailer_text(est: Estimator) -> str:
     if w == TRAILER_ADOPTED:
         return f"trailer {load}, as its bellows weighed it"
     if w == TRAILER_REFUSED:
-        return f"trailer {load} (the config's): the bellows' loads fit no trailer under this tractor"
+        return f"trailer {load}: the bellows' loads fit no trailer under this tractor"
     return f"trailer {load} (the config's)"
 
 

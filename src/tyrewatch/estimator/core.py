@@ -207,7 +207,6 @@ class Estimator:
         # the start and after each standstill), and adopted when it is not the params'.
         self._weighing = p.trailer_load == "adopt"
         self._standstill_since = -math.inf
-        self._weighing_since = math.nan  # the first cycle of this weighing
         self.trailer_adoptions = 0
         self.trailer_weighed: payload.TrailerLoad | None = None
         self.trailer_refused = ""  # why the last weighing was not adopted ("" if it was, or none)
@@ -617,23 +616,22 @@ class Estimator:
             else:
                 if -math.inf < self._standstill_since <= t - payload.STANDSTILL_S:
                     self._weighing = True
-                    self._weighing_since = math.nan
                     self.trailer_weighing = TRAILER_WEIGHING
                     chk.restart_loads()
                 self._standstill_since = -math.inf
         if not self._weighing:
             return
-        if self._weighing_since != self._weighing_since:
-            self._weighing_since = t
-        if min(chk.load_seconds, default=0.0) < payload.ADOPT_AFTER:
-            if t - self._weighing_since >= payload.WEIGH_TIMEOUT_S:
-                # A group's bellows never judged (missing, or in doubt): the config's
-                # masses stand, and the load check judges what it can, as before.
+        held = chk.load_seconds
+        if min(held, default=0.0) < payload.ADOPT_AFTER:
+            if max(held, default=0.0) - min(held, default=0.0) >= payload.WEIGH_TIMEOUT_S:
+                # One group's bellows not judged while the others' were for that long
+                # (missing, or in doubt): the config's masses stand, and the load check
+                # judges what it can, as before.
                 self._weighing = False
-                self.trailer_weighing = TRAILER_CONFIGURED
+                self.trailer_weighing = self._kept()
             return
         self._weighing = False
-        self.trailer_weighing = TRAILER_CONFIGURED
+        self.trailer_weighing = self._kept()
         loads = chk.measured_loads()
         if loads is None:
             return
@@ -653,6 +651,11 @@ class Estimator:
         self.checks.rejected_frames = rejected
         self.trailer_adoptions += 1
         self.trailer_weighing = TRAILER_ADOPTED
+
+    def _kept(self) -> int:
+        """``trailer_weighing`` when a weighing keeps the params' trailer: the config's,
+        or the one adopted before."""
+        return TRAILER_ADOPTED if self.trailer_adoptions else TRAILER_CONFIGURED
 
     def restarts(self) -> tuple[int, int]:
         """(differentiator signals, observer) restarted on inputs no truck makes, since start

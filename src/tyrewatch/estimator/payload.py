@@ -58,8 +58,10 @@ COG_RANGE = (0.2, 0.98)
 #: s at standstill after which the next drive weighs the trailer again (loading and
 #: unloading happen there; a traffic light's stop is weighed again and, unchanged, kept).
 STANDSTILL_S = 20.0
-#: s after which a weighing that has not got its 1 s of every group's bellows gives up
-#: (a trailer without bellow data): until then a load mismatch is not yet a fault.
+#: s of bellow data some group's load average holds more than another's, after which a
+#: weighing gives up (that group's bellows missing or in doubt): until then a load
+#: mismatch is not yet a fault. Counted in data, not time: a truck accelerating through
+#: its gears for half a minute gathers none (``plausibility.LOAD_AX``) and is not given up on.
 WEIGH_TIMEOUT_S = 10.0
 
 

@@ -60,8 +60,10 @@ that disagrees (``erratic``: for DM1, FMI 2 *data erratic*). Each check, and why
   bellow's offset is found only when it moves its axle's load past the load check's
   tolerance.
 - **configured masses against the bellows**: each tractor axle's and the trailer
-  group's load, Σ p·A + the axles' own weight, averaged over ``LOAD_TAU`` while not
-  braking, must be within ``LOAD_TOLERANCE`` of the static load the config implies
+  group's load, Σ p·A + the axles' own weight, averaged over ``LOAD_TAU`` while neither
+  braking nor accelerating (|a_x| ≤ ``LOAD_AX``: a_x moves load from one axle to another,
+  the front's by ≈ 14 % of its static load per m/s² with the full trailer), must be
+  within ``LOAD_TOLERANCE`` of the static load the config implies
   (fault-free within 2.2 % on the smooth roads, 6.4 % on the rough one, after 0.5 s).
   Wrong masses make every force wrong: a mismatch is a fault (validity.py), and the
   ratios are in the estimate's diagnostics.
@@ -128,6 +130,12 @@ MANOEUVRE_HOLD_S = 1.0  # s
 #: is not a road): the checks' averages forget the road's share that slowly.
 ROUGH_HOLD_S = 1.0
 LOAD_TAU = 3.0  # s
+#: m/s², the tractor's |a_x| above which the bellows' loads are not averaged. Driving off
+#: from a stop at 0.8 m/s² with the full trailer took the front axle to −11 % of its
+#: static load, and with the earlier gate (``SLIP_AX``, 1 m/s²) the estimate into fault
+#: 6 s into the acceleration. 0.4 keeps that shift within 6 %; the accelerometer's noise
+#: and the rough road's pitch pass it in 16 % of the samples (0.5 % pass 0.5).
+LOAD_AX = 0.4
 LOAD_WARMUP = 0.3  # s of bellow data before the loads are judged: no later than the estimate converges
 LOAD_TOLERANCE = 0.10  # share of the static load
 LOAD_HYSTERESIS = 0.8  # once out, back in only within this share of the tolerance
@@ -720,8 +728,8 @@ class Plausibility:
                      doubtful: frozenset[str]) -> None:
         """The axle loads against the configured ones; ``doubtful``: bellows (InputState
         names) found erratic, whose axles are not judged until they are trusted again."""
-        if math.isfinite(ax) and abs(ax) > SLIP_AX:
-            return  # braking moves load between the axles
+        if math.isfinite(ax) and abs(ax) > LOAD_AX:
+            return  # braking or accelerating moves load between the axles
         ratio, counts = self.load_ratio, self._load_n
         for i, (terms, own, static) in enumerate(self._load_terms):
             f = own

@@ -118,6 +118,21 @@ def _on_rough_road(s: Scenario) -> Scenario:
                    road_class="B/C")
 
 
+def _stop_and_go(t: float, v0: float) -> tuple[float, float]:
+    """Brake at 2 m/s² from t = 3 s to a standstill, stand 25 s, drive off at 0.8 m/s²
+    to 20 km/h."""
+    t1, decel, hold, accel, v_end = 3.0, 2.0, 25.0, 0.8, 20.0 / 3.6
+    t_stop = t1 + v0 / decel
+    if t < t1:
+        return v0, 0.0
+    if t < t_stop:
+        return v0 - decel * (t - t1), -decel
+    if t < t_stop + hold:
+        return 0.0, 0.0
+    v = accel * (t - t_stop - hold)
+    return (v, accel) if v < v_end else (v_end, 0.0)
+
+
 SCENARIOS: dict[str, Scenario] = {
     s.name: s
     for s in (
@@ -127,3 +142,16 @@ SCENARIOS: dict[str, Scenario] = {
         *map(_on_rough_road, _SMOOTH),
     )
 }
+
+#: Simulated on request (``tyrewatch simulate``) and by the tests, not bundled: the release
+#: targets are stated for a moving truck, and at a standstill the lateral forces have no
+#: peak to be a share of. stop_go is where the load check met its first false alarm
+#: (driving off moved load off the front axle: plausibility.LOAD_AX).
+EXTRA: dict[str, Scenario] = {
+    s.name: s
+    for s in (
+        Scenario("stop_go", "50 km/h, braking at 2 m/s² to a standstill, 25 s standing, driving off to "
+                 "20 km/h", 48.0, 50.0, 22450.0, path=_straight_path, speed_ref=_stop_and_go),
+    )
+}
+SIMULATED: dict[str, Scenario] = {**SCENARIOS, **EXTRA}

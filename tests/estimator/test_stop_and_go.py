@@ -1,0 +1,84 @@
+"""A stop and a drive-off (the simulator's stop_go, not bundled: sim/scenarios.py EXTRA).
+
+50 km/h, braking at 2 m/s² to a standstill at 9.9 s, 25 s standing, then driving off at
+0.8 m/s² to 20 km/h. Driving off with the full trailer moves 11 % of the front axle's
+static load to the rear; the load check took that for a wrong mass in the config and put
+the estimate in fault from 6 s into the acceleration to the end of the drive
+(plausibility.LOAD_AX).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tyrewatch.estimator import payload
+from tyrewatch.estimator.core import TRAILER_ADOPTED, TRAILER_CONFIGURED, State
+from tyrewatch.evaluate import replay
+
+pytestmark = pytest.mark.slow
+
+ROOT = Path(__file__).parents[2]
+STOP = 9.9  # s, where the truck comes to rest
+DRIVE_OFF = STOP + 25.0
+
+
+def _seconds(r, states) -> np.ndarray:
+    return np.flatnonzero(np.isin(r.state, states)) * 0.01
+
+
+@pytest.mark.parametrize("trailer_load", ["adopt", "config"])
+def test_driving_off_from_a_stop_is_not_a_load_fault(simulated, trailer_load):
+    r = replay(simulated("stop_go"), trailer_load=trailer_load)
+    assert not np.any(r.state == State.FAULT)
+    first = int(np.argmax(r.state == State.VALID))
+    assert first * 0.01 < 0.5
+    # Not valid after that only while the truck comes to rest: the brakes then hold the
+    # wheels with less torque than their pressure gives, and the tractor's x balance
+    # misses by up to 35 kN for 0.5 s (its gate: 7.8 kN held 0.1 s). Degraded, honestly.
+    off = _seconds(r, [State.STARTING, State.CONVERGING, State.DEGRADED, State.FAULT])
+    off = off[off > first * 0.01]
+    assert off.size and off.min() > STOP - 0.2 and off.max() < STOP + 0.6, off
+    assert set(r.state[r.state != State.VALID][first:]) == {State.DEGRADED}
+
+
+def test_at_a_standstill_the_forces_are_about_zero(simulated):
+    """Standing, every longitudinal and lateral force is within 1 % of its unit's weight
+    of the truth (≈ 0), the release target's floor for a small force, or no further off
+    than driving straight at 50 km/h before the braking: fy_rear's floor is its noise,
+    0.7-0.8 kN RMS in both (1 % of the tractor is 0.78 kN; straight_rough's xfail)."""
+    r = replay(simulated("stop_go"))
+    t = np.arange(len(r.state)) * 0.01
+    standing = (t > STOP + 1.0) & (t < DRIVE_OFF - 0.5)
+    straight = (t > 0.5) & (t < 3.0)
+    assert np.all(r.state[standing] == State.VALID) and np.all(r.state[straight] == State.VALID)
+    weight = {"tractor": r.config["tractor"]["mass"] * 9.81, "trailer": r.config["trailer"]["mass"] * 9.81}
+
+    def rms(name, when):
+        err = r.estimate[name][when] - r.truth[name][when]
+        return float(np.sqrt(np.mean(err * err)))
+
+    for name, unit in (("fx_front", "tractor"), ("fx_rear", "tractor"), ("fy_front", "tractor"),
+                       ("fy_rear", "tractor"), ("fx_trailer", "trailer"), ("fx_hitch", "trailer"),
+                       ("fy_trailer", "trailer"), ("fy_hitch", "trailer")):
+        assert rms(name, standing) < max(0.01 * weight[unit], 1.2 * rms(name, straight)), (
+            name, rms(name, standing), rms(name, straight), 0.01 * weight[unit])
+
+
+def test_the_trailer_is_weighed_again_after_the_stop(simulated):
+    """With the part-load config: adopted at ≈ 1 s; weighed again after the 25 s standstill,
+    found the same and kept (no second adoption, nothing not valid after the drive-off)."""
+    r = replay(simulated("stop_go"), config=ROOT / "config" / "step_steer.toml")
+    est = r.estimator
+    assert est.trailer_adoptions == 1
+    assert est.p.rigid.m2 == pytest.approx(30000.0, rel=1e-3)
+    assert est.trailer_weighing == TRAILER_ADOPTED  # kept after the second weighing
+    # The load averages started again on driving off (they hold less data than the time
+    # since), and hold the 1 s the second weighing needed.
+    assert payload.ADOPT_AFTER <= max(est.checks.load_seconds) < 48.0 - DRIVE_OFF
+    t = np.arange(len(r.state)) * 0.01
+    assert np.all(r.state[t > DRIVE_OFF] == State.VALID)
+    matched = replay(simulated("stop_go"))
+    assert matched.estimator.trailer_weighing == TRAILER_CONFIGURED
