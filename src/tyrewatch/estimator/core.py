@@ -803,10 +803,14 @@ class Estimator:
             self._converged = False
         # The masses are judged against the bellows after LOAD_WARMUP: not valid before.
         # While the trailer is being weighed (``_weigh_trailer``), masses the bellows
-        # contradict are not yet a fault, but nothing is valid with them.
+        # contradict are not yet a fault, but nothing is valid with them, nor before every
+        # group's loads are judged (on the rough road the trailer's can come 0.5 s after
+        # the tractor's: a trailer configured 20 % heavy was valid for 0.8 s).
         if ready and small and self._differentiator_converged() and chk.loads_judged and (
-                chk.loads_ok or not self._weighing):
+                not self._weighing or (chk.loads_ok and chk.all_loads_judged)):
             self._converged = True
+        elif self._weighing and not chk.loads_ok:
+            self._converged = False
         # A gate must fail for 0.1 s to count: a pothole spikes the wheel rows for a
         # cycle or two without the estimate being wrong.
         if forces is not None and self._plausible(forces, b):

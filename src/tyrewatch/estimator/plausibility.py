@@ -451,7 +451,7 @@ class Plausibility:
             doubtful = frozenset(_BELLOW_NAMES[f] for f in (*found, *before) if f in _BELLOW_NAMES) \
                 if found or before else _NO_NAMES
             self._check_loads(t, dtb, signals, ax, doubtful)
-            self.loads_ok = self._loads_consistent(dtb)
+            self.loads_ok = self._loads_consistent()
             runs[2], bjudged[1] = t, b_tractor
         until = self._until
         for f in found:
@@ -741,7 +741,7 @@ class Plausibility:
             if not math.isfinite(f):
                 # Not judged (its bellows in doubt or missing): start again when back.
                 if left in doubtful or right in doubtful:
-                    ratio[i], counts[i] = _NAN, 0
+                    ratio[i], counts[i], self.load_seconds[i] = _NAN, 0, 0.0
                 continue
             counts[i] += 1
             self.load_seconds[i] += dt
@@ -750,13 +750,19 @@ class Plausibility:
             a = max(1.0 / counts[i], dt / (LOAD_TAU + dt))
             x = f / static
             ratio[i] = x if not math.isfinite(ratio[i]) else ratio[i] + a * (x - ratio[i])
-            if counts[i] * dt >= LOAD_WARMUP:
+            if self.load_seconds[i] >= LOAD_WARMUP:
                 self.loads_judged = True
 
     @property
     def speed(self) -> float:
         """The wheels' median speed at the last ``update``, m/s (NaN without wheels)."""
         return self._speed_now
+
+    @property
+    def all_loads_judged(self) -> bool:
+        """Every group's load average holds ``LOAD_WARMUP`` of data (``loads_judged``:
+        one does)."""
+        return bool(self.load_seconds) and min(self.load_seconds) >= LOAD_WARMUP
 
     def measured_loads(self) -> tuple[float, float, float] | None:
         """The static loads (N) of the front axle, the drive axle and the trailer's axles
@@ -773,11 +779,13 @@ class Plausibility:
         self.load_ratio, self._load_n, self.load_seconds = [_NAN] * n, [0] * n, [0.0] * n
         self.loads_ok = True
 
-    def _loads_consistent(self, dt: float) -> bool:
+    def _loads_consistent(self) -> bool:
         # Hysteresis: a load near the tolerance on a rough road must not flicker the state.
         tol = LOAD_TOLERANCE * (LOAD_HYSTERESIS if not self.loads_ok else 1.0)
-        return all(abs(x - 1.0) <= tol for x, n in zip(self.load_ratio, self._load_n, strict=True)
-                   if n * dt >= LOAD_WARMUP)
+        # Judged by the data each average holds: counts × this frame's dt flickered with
+        # the bellow frames' spacing, and once let a 17 % wrong trailer pass as consistent.
+        return all(abs(x - 1.0) <= tol for x, held in zip(self.load_ratio, self.load_seconds, strict=True)
+                   if held >= LOAD_WARMUP)
 
 
 _WHEEL_SET = frozenset(WHEELS)
