@@ -115,12 +115,15 @@ def test_loads_that_fit_no_trailer_are_refused_with_the_reason():
     (1.04, 0.0, False), (0.96, 0.0, False), (1.06, 0.0, True), (0.94, 0.0, True),
     (1.0, 0.015, False), (1.0, -0.015, False), (1.0, 0.025, True), (1.0, -0.025, True)])
 def test_what_differs_enough_to_be_adopted(mass, cog, adopt):
-    """Thresholds 5 % of the mass and 2 % of the king pin → axles length: above the
-    fault-free weighing's spread with the right config (≤ 0.02 % smooth, +2.8 % on the
-    B/C road at 1 s; the CoG within 0.5 % of that length)."""
+    """Thresholds 5 % of the mass (8 % on a rough road) and 2 % of the king pin → axles
+    length: above the fault-free weighing's spread with the right config (≤ 0.02 %
+    smooth, up to +5.5 % on the B/C road; the CoG within 0.6 % of that length)."""
     rp = FULL.rigid
     load = payload.TrailerLoad(rp.m2 * mass, rp.lft + cog * (rp.lft + rp.lrt), 0.0, 1.0)
     assert payload.differs(load, rp) is adopt
+    assert payload.differs(load, rp, rough=True) is (adopt and cog != 0.0)
+    heavier = payload.TrailerLoad(rp.m2 * 1.09, rp.lft, 0.0, 1.0)
+    assert payload.differs(heavier, rp, rough=True)
 
 
 # ------------------------------------------------------------------ the estimator's side

@@ -644,7 +644,7 @@ class Estimator:
         if why is not None:
             self.trailer_weighing = TRAILER_REFUSED
             return
-        if not payload.differs(load, rp):
+        if not payload.differs(load, rp, chk.rough_road):
             return
         rejected = chk.rejected_frames
         self._build(payload.adapted_params(self.p, load.mass, load.hitch_to_cog), self.vertical.filter)

@@ -19,17 +19,19 @@ chassis whatever the load):
     m2  = (F_k + W_g) / g                                          (4.2)
     lft = W_g · L / (m2·g),   lrt = L − lft                        (4.3)
 
-The front axle's share of F_k checks the tractor's side of it (a wrong tractor mass or a
-tractor bellow's offset does not fit), as ``core.Estimator._static_group_loads`` splits it:
+The front axle's share of F_k checks the tractor's side of it (a wrong tractor mass does
+not fit; a drive-axle bellow's offset, which moves F_k, passes), as
+``core.Estimator._static_group_loads`` splits it:
 
     F_front = m1·g·lr / (lf + lr) + F_k·(lr − lh) / (lf + lr)       (4.4)
 
 What the bellows cannot weigh is scaled from the configured loading (``adapted_params``):
 the yaw inertia keeps its radius of gyration (a uniformly loaded box's inertia, as
 config/example.toml computes it, is proportional to its mass); the CoG height is kept
-(the payload's height is not in the statics; 0.14 m of it moved the bundled part-load
-drive's forces by < 0.2 % of their peaks); the trailer's axles and its sensor stay where
-they are on the chassis, so their positions relative to the CoG move with it.
+(the payload's height is not in the statics; the part load's 0.14 m lower CoG, with the
+2 % inertia, moved the part-load drive's lateral RMS by ≤ 0.1 point of their peaks); the
+trailer's axles and its sensor stay where they are on the chassis, so their positions
+relative to the CoG move with it.
 """
 
 from __future__ import annotations
@@ -40,12 +42,14 @@ from typing import Any
 
 G = 9.81  # m/s², as dynamics.G
 
-#: Adopt the bellows' trailer when its mass is further than this share from the params'...
+#: Adopt the bellows' trailer when its mass is further than this share from the params'
+#: (``ADOPT_MASS_SHARE_ROUGH`` while ``Plausibility.rough_road``) or its CoG further than
+#: ``ADOPT_COG_SHARE`` of L (the king pin to the axle group). Fault-free with the right
+#: config, from 1 to 2 s of bellow data: the mass within 0.02 % on the smooth roads and
+#: +1.5 to +5.5 % on the B/C road (both road seeds; the dampers' jacking lifts the
+#: bellows' mean there, docs/vertical.md), the CoG within 0.045 m (0.6 % of L).
 ADOPT_MASS_SHARE = 0.05
-#: ... or its CoG further than this share of L (the king pin to the axle group). Fault-free
-#: with the right config, after 1 s of bellow data: mass within 0.02 % on the smooth
-#: roads, +2.3-2.8 % on the B/C road (+4.8 % at 2 s: the dampers' jacking and the hop,
-#: docs/vertical.md), CoG within 0.037 m (0.5 % of L).
+ADOPT_MASS_SHARE_ROUGH = 0.08
 ADOPT_COG_SHARE = 0.02
 #: The weighing: once every group's load average holds this much bellow data (s).
 ADOPT_AFTER = 1.0
@@ -121,9 +125,11 @@ def implausible(load: TrailerLoad, rp: Any, trailer_axles_mass: float) -> str | 
     return None
 
 
-def differs(load: TrailerLoad, rp: Any) -> bool:
-    """Whether the weighed trailer is far enough from ``rp``'s to be adopted."""
-    return (abs(load.mass / rp.m2 - 1.0) > ADOPT_MASS_SHARE
+def differs(load: TrailerLoad, rp: Any, rough: bool = False) -> bool:
+    """Whether the weighed trailer is far enough from ``rp``'s to be adopted (``rough``:
+    weighed on a rough road)."""
+    share = ADOPT_MASS_SHARE_ROUGH if rough else ADOPT_MASS_SHARE
+    return (abs(load.mass / rp.m2 - 1.0) > share
             or abs(load.hitch_to_cog - rp.lft) > ADOPT_COG_SHARE * (rp.lft + rp.lrt))
 
 
