@@ -231,6 +231,29 @@ def test_a_drive_with_the_other_loadings_config_is_as_accurate_as_with_its_own(s
 
 
 @pytest.mark.slow
+def test_on_the_rough_road_the_adoption_keeps_the_load_averages(simulated, tmp_path):
+    """straight_rough (trailer 19 550 kg) with the trailer's mass and inertia configured
+    20 % high: adopted, and never a fault. The load check used to start its averages
+    again after the adoption, and the rough road's first 0.3 s put the front axle 12 %
+    off: a fault for 0.1 s (the campaign's "trailer load" rows on straight_rough)."""
+    folder = simulated("straight_rough")
+    cfg = (folder / "vehicle.toml").read_text()
+    trailer = cfg.index("[trailer]")
+    head, tail = cfg[:trailer], cfg[trailer:]
+    assert tail.count("mass = 19550.0") == 1
+    tail = tail.replace("mass = 19550.0", "mass = 23460.0")
+    config = tmp_path / "heavier.toml"
+    config.write_text(head + tail)
+    r = replay(folder, config=config)
+    assert r.estimator.trailer_adoptions == 1
+    # On the rough road the weighing reads heavy (+1.5 to +5.5 %, docs/model.md § 4).
+    assert 1.0 <= r.estimator.p.rigid.m2 / 19550.0 <= 1.06
+    assert not np.any(r.state == State.FAULT)
+    first = int(np.argmax(r.state == State.VALID))
+    assert np.all(r.state[first:] == State.VALID)
+
+
+@pytest.mark.slow
 def test_the_config_mode_keeps_the_mismatch_a_fault(simulated):
     r = replay(simulated("step_steer"), config=ROOT / "config" / "dlc.toml", trailer_load="config")
     assert r.estimator.trailer_adoptions == 0

@@ -646,9 +646,9 @@ class Estimator:
             return
         if not payload.differs(load, rp, chk.rough_road):
             return
-        rejected = chk.rejected_frames
         self._build(payload.adapted_params(self.p, load.mass, load.hitch_to_cog), self.vertical.filter)
-        self.checks.rejected_frames = rejected
+        self.checks.rejected_frames = chk.rejected_frames
+        self.checks.carry_loads(chk)
         self.trailer_adoptions += 1
         self.trailer_weighing = TRAILER_ADOPTED
 

@@ -772,6 +772,18 @@ class Plausibility:
         front, rear, group = (r * s for r, s in zip(self.load_ratio, self._static_loads, strict=True))
         return front, rear, group
 
+    def carry_loads(self, other: Plausibility) -> None:
+        """Take ``other``'s load averages, against this one's static loads: the bellows
+        weighed the same train, and a fresh start would judge a rough road's first 0.3 s
+        (12 % off once, a fault for 0.1 s right after the trailer was adopted)."""
+        if len(other.load_ratio) != len(self.load_ratio):
+            return
+        self.load_ratio = [r * s_old / s_new for r, s_old, s_new
+                           in zip(other.load_ratio, other._static_loads, self._static_loads, strict=True)]
+        self._load_n, self.load_seconds = list(other._load_n), list(other.load_seconds)
+        self.loads_judged = other.loads_judged
+        self.loads_ok = self._loads_consistent()
+
     def restart_loads(self) -> None:
         """Forget the load averages: the next ones weigh the train afresh (after a
         standstill, where it may have been loaded)."""
