@@ -78,8 +78,7 @@ class Summary:
                     self.stale_cycles[group] += 1
         diagnostics = estimate.diagnostics
         weighing = diagnostics.get("trailer_weighing")
-        if weighing is not None and (weighing != self._trailer_state
-                                     or diagnostics.get("trailer_adoptions") != self._trailer_adoptions):
+        if weighing is not None:
             self._note_trailer(t_ns, int(weighing), diagnostics)
         for name in ROUGHNESS_NAMES:
             if diagnostics.get(name, 0.0) > ROUGH_ROAD_KPA:
@@ -93,16 +92,19 @@ class Summary:
                 peaks[name] = Peak(float(value), t_ns)
 
     def _note_trailer(self, t_ns: int, state: int, diagnostics: Mapping[str, float]) -> None:
+        adoptions = diagnostics.get("trailer_adoptions", 0.0)
+        if state == self._trailer_state and adoptions == self._trailer_adoptions:
+            return
         mass = diagnostics.get("trailer_mass", math.nan)
         lft = diagnostics.get("trailer_hitch_to_cog", math.nan)
-        adoptions = diagnostics.get("trailer_adoptions", 0.0)
         if self.trailer_configured is None:
             self.trailer_configured = (mass, lft)
         # An adoption is a new count; a refusal a new state (a weighing that keeps the
         # trailer adopted before returns to "adopted" without a new count).
-        if adoptions != self._trailer_adoptions or (state == TRAILER_REFUSED != self._trailer_state):
-            self.trailer_events.append((t_ns, TRAILER_ADOPTED if adoptions != self._trailer_adoptions
-                                        else TRAILER_REFUSED, mass, lft))
+        if adoptions != self._trailer_adoptions:
+            self.trailer_events.append((t_ns, TRAILER_ADOPTED, mass, lft))
+        elif state == TRAILER_REFUSED:
+            self.trailer_events.append((t_ns, TRAILER_REFUSED, mass, lft))
         self._trailer_state, self._trailer_adoptions = state, adoptions
 
     @property

@@ -203,15 +203,17 @@ class Estimator:
         self._last_used = [-math.inf] * 5
         self.t: float | None = None
         self.observer_restarts = 0
-        # The trailer's load (payload.py): weighed by the bellows while this is set (from
-        # the start and after each standstill), and adopted when it is not the params'.
-        self._weighing = p.trailer_load == "adopt"
+        # The trailer's load (payload.py): weighed by the bellows (from the start and after
+        # each standstill), and adopted when it is not the params'.
+        self.trailer_weighing = TRAILER_WEIGHING if p.trailer_load == "adopt" else TRAILER_CONFIGURED
         self._standstill_since = -math.inf
         self.trailer_adoptions = 0
-        self.trailer_weighed: payload.TrailerLoad | None = None
         self.trailer_refused = ""  # why the last weighing was not adopted ("" if it was, or none)
-        self.trailer_weighing = TRAILER_WEIGHING if self._weighing else TRAILER_CONFIGURED
         self._build(p, None)
+
+    @property
+    def _weighing(self) -> bool:
+        return self.trailer_weighing == TRAILER_WEIGHING
 
     def _build(self, p: EstimatorParams, bellow_filter: BellowPressureFilter | None) -> None:
         """Everything the vehicle's parameters shape, from ``p``: at the start, and again
@@ -615,7 +617,6 @@ class Estimator:
                     self._standstill_since = t
             else:
                 if -math.inf < self._standstill_since <= t - payload.STANDSTILL_S:
-                    self._weighing = True
                     self.trailer_weighing = TRAILER_WEIGHING
                     chk.restart_loads()
                 self._standstill_since = -math.inf
@@ -627,17 +628,14 @@ class Estimator:
                 # One group's bellows not judged while the others' were for that long
                 # (missing, or in doubt): the config's masses stand, and the load check
                 # judges what it can, as before.
-                self._weighing = False
                 self.trailer_weighing = self._kept()
             return
-        self._weighing = False
         self.trailer_weighing = self._kept()
         loads = chk.measured_loads()
         if loads is None:
             return
         rp = self.p.rigid
         load = payload.weigh(*loads, rp)
-        self.trailer_weighed = load
         own = sum(a.mass for a in self.p.axles if a.unit == 1)
         why = payload.implausible(load, rp, own)
         self.trailer_refused = why or ""

@@ -40,7 +40,7 @@ import math
 from dataclasses import dataclass, replace
 from typing import Any
 
-G = 9.81  # m/s², as dynamics.G
+from tyrewatch.estimator.dynamics import G
 
 #: Adopt the bellows' trailer when its mass is further than this share from the params'
 #: (``ADOPT_MASS_SHARE_ROUGH`` while ``Plausibility.rough_road``) or its CoG further than
