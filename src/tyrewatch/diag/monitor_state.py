@@ -163,7 +163,9 @@ def trailer_text(est: Estimator) -> str:
     load = f"{rp.m2 / 1000:.1f} t, CoG {rp.lft:.2f} m behind the king pin"
     w = est.trailer_weighing
     if w == TRAILER_WEIGHING:
-        return f"trailer {load} (the config's), being weighed by its bellows"
+        # Weighed again after a standstill, the trailer in use may be an adopted one.
+        whose = "as its bellows weighed it before" if est.trailer_adoptions else "the config's"
+        return f"trailer {load} ({whose}), being weighed by its bellows"
     if w == TRAILER_ADOPTED:
         return f"trailer {load}, as its bellows weighed it"
     if w == TRAILER_REFUSED:
