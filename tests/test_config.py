@@ -190,6 +190,31 @@ def test_damper_keys_are_optional_and_reach_the_vertical_forces(tmp_path: Path):
     assert "dampers    not given: the vertical forces leave the dampers' force out" in out
 
 
+def test_drag_areas_and_hitch_weight_are_optional(tmp_path: Path):
+    """drag_area of [tractor] and [trailer] (tyrewatch's extension): given, they reach
+    the model's x rows; absent, 0 (no drag), and check-config says so. hitch_x_weight:
+    absent, the masses' weight; given (0 allowed), that, and check-config lists it."""
+    from tyrewatch.estimator import dynamics as dyn
+    from tyrewatch.pipeline import Pipeline
+
+    config = load_config(write(tmp_path, base()))
+    est = Pipeline(config).estimator
+    assert (est.p.rigid.drag1, est.p.rigid.drag2) == (4.0, 1.5)
+    assert est.square.w == pytest.approx(dyn.hitch_x_weight(est.p.rigid))
+    out = check_config(write(tmp_path, base())).stdout
+    assert "drag       Cd·A tractor 4 m², trailer 1.5 m² (at 80 km/h: 1.19 and 0.44 kN)" in out
+    data = base()
+    del data["tractor"]["drag_area"], data["trailer"]["drag_area"]
+    data["estimator"]["hitch_x_weight"] = 0
+    config = load_config(write(tmp_path, data))
+    assert (config.tractor.drag_area, config.trailer.drag_area) == (0.0, 0.0)
+    est = Pipeline(config).estimator
+    assert (est.p.rigid.drag1, est.p.rigid.drag2, est.square.w) == (0.0, 0.0, 0.0)
+    out = check_config(write(tmp_path, data)).stdout
+    assert "drag       not given: the hitch force carries the aerodynamic drag" in out
+    assert "tuned: hitch_x_weight 0" in out
+
+
 # ---------------------------------------------------------------- broken files
 
 
@@ -352,6 +377,12 @@ BROKEN: list[tuple[str, Callable[[dict], None], str, str]] = [
      "damper_bump, damper_rebound given, so spring_rate must be too"),
     ("spring-without-dampers", lambda d: [d["axle"][0].pop(k) for k in ("damper_bump", "damper_rebound")],
      "axle[1].damper_bump", "spring_rate given, so damper_bump and damper_rebound must be too"),
+    # the optional drag areas, m² (0 allowed: none)
+    ("drag-negative", _set("tractor", "drag_area", -1.0), "tractor.drag_area", "out of range 0..15 m²"),
+    ("drag-in-cm2", _set("trailer", "drag_area", 15000.0), "trailer.drag_area", "out of range 0..15 m²"),
+    ("drag-string", _set("trailer", "drag_area", "4"), "trailer.drag_area", "must be a number"),
+    ("hitch-weight-percent", _set("estimator", "hitch_x_weight", 7.0), "estimator.hitch_x_weight",
+     "out of range 0..1"),
     ("rate-low", _set("estimator", "rate_hz", 5), "estimator.rate_hz", "10..1000 Hz"),
     ("rate-high", _set("estimator", "rate_hz", 2000.0), "estimator.rate_hz", "out of range"),
     ("method", _set("estimator", "method", "ekf"), "estimator.method", "not one of"),

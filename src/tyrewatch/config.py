@@ -109,6 +109,11 @@ AXLE_DAMPER_LIMITS: dict[str, tuple[float, float]] = {
     "damper_rebound": (0.0, 5.0e5),  # N s/m, one side, extension
 }
 AXLE_DAMPER_KEYS = tuple(AXLE_DAMPER_LIMITS)
+# Optional [tractor] and [trailer] key (an extension of INTERFACE.md §3, docs/model.md § 1):
+# the unit's share of the aerodynamic drag, Cd·A. Absent, 0: no drag, which the hitch
+# force then carries (≈ 1 kN at 80 km/h behind a box trailer).
+DRAG_AREA = (0.0, 15.0)  # m²; 0 allowed
+UNIT_OPTIONAL = ("drag_area",)
 WHEELBASE = (2.5, 7.0)  # m, tractor cog_to_front_axle + cog_to_rear_axle
 KINGPIN_TO_AXLE_GROUP = (3.0, 14.0)  # m, trailer hitch_to_cog + cog_to_axle_group
 HITCH_BEHIND_REAR_AXLE = 1.5  # m, the fifth wheel at most this far behind the rear axle
@@ -139,6 +144,8 @@ ESTIMATOR_TUNING = (
     ("smo_k_rel", (0.0, 1.0e3), "1/s"),
     ("smo_tau", (0.0, 1.0), "s"),
 )
+#: [estimator] hitch_x_weight: 0 (the tractor's x balance alone) .. 1 (the trailer's).
+HITCH_X_WEIGHT = (0.0, 1.0)
 REALTIME_PRIORITY = (0, 99)  # SCHED_FIFO priorities; 0 = normal scheduling
 SEGMENT_SECONDS = (10.0, 86400.0)
 FLEET_AXLE_LOAD = (1000.0, 30000.0)  # kg: [fleet] legal axle limits and the wear reference axle
@@ -184,6 +191,9 @@ class EstimatorConfig:
     smo_k_rel: float = 25.0  # variable-gain SMO, 1/s
     smo_tau: float = 0.02  # variable-gain SMO's equivalent-value filter, s
     trailer_load: str = "adopt"  # adopt | config
+    # The trailer's x balance's share in the hitch's x row, 0..1; None: M1²/(M1² + M2²)
+    # (docs/model.md § 2, docs/tuning.md).
+    hitch_x_weight: float | None = None
 
 
 @dataclass(frozen=True)
@@ -233,6 +243,7 @@ class TractorConfig:
     engine_reference_torque: float
     final_drive_ratio: float
     driveline_efficiency: float
+    drag_area: float = 0.0  # m², optional (DRAG_AREA)
 
 
 @dataclass(frozen=True)
@@ -246,6 +257,7 @@ class TrailerConfig:
     rolling_resistance: float
     wheel_radius: float
     wheel_inertia: float
+    drag_area: float = 0.0  # m², optional (DRAG_AREA)
 
 
 @dataclass(frozen=True)
@@ -633,6 +645,7 @@ def _read_estimator(problems: list[Problem], raw: Any) -> _Table:
     t.string("trailer_load", required=False, default=d.trailer_load, choices=TRAILER_LOADS)
     for name, limits, unit in ESTIMATOR_TUNING:
         t.number(name, limits, unit, required=False, default=getattr(d, name))
+    t.number("hitch_x_weight", HITCH_X_WEIGHT, "", required=False, default=None, zero_ok=True)
     t.unknown_keys()
     return t
 
@@ -671,6 +684,8 @@ def _read_unit(problems: list[Problem], name: str, raw: Any,
     for key in keys:
         if key == "sensor_position":
             t.vector3(key)
+        elif key in UNIT_OPTIONAL:
+            t.number(key, DRAG_AREA, "m²", required=False, default=0.0, zero_ok=True)
         else:
             _read_limited(t, limits, key)
     t.unknown_keys()

@@ -7,7 +7,7 @@ and jitter; they are asserted as written, not loosened:
   noise around zero and the peak is no scale: ≤ 1 % of the unit's weight);
 - longitudinal forces: RMS ≤ 15 % of the peak, or ≤ 1 % of the unit's weight when the
   peak is small (the unit: tractor for fx_front/fx_rear, trailer for fx_trailer and for
-  fx_hitch, which the trailer's own x balance carries);
+  fx_hitch, the force that moves the trailer: Xh ≈ M2·a_x);
 - vertical force of every wheel end: max ≤ 5 %, RMS ≤ 2 % of its static load.
 Where a target is not met yet, the case is an expected failure (strict: it turns red
 the day it passes, so the mark cannot outlive the problem) with the measured figure.
@@ -32,15 +32,13 @@ UNIT = {"fx_front": "tractor", "fx_rear": "tractor", "fx_trailer": "trailer", "f
 # scrubs the tyres sideways (r·φ̇ at the contact patch, ±1.5 kN at the front), faster
 # than an estimate built on 10-20 ms samples follows, and the bodies' bounce and pitch
 # shake the accelerometers.
-# The manoeuvres on that road add the hitch's: the trailer's x balance there carries the
-# bodies' pitch and bounce in its accelerometer (fx_hitch of the lane change on it passes
-# by a hair: 2.84 kN against 2.94 kN).
+# (The hitch's longitudinal force missed on three of the rough road's drives, 2.0-3.6 kN
+# RMS, while it came from the trailer's x balance alone, whose accelerometer the bodies'
+# pitch and bounce shake, times 20-30 t; from the blend of both units' x balances with
+# the drag in them it is 1.2-1.4 kN there: ``test_hitch_x_row_beats_the_trailer_x_balance``.)
 KNOWN = {
     ("straight_rough", "fy_rear"): "RMS 925 N vs 785 N (1 % of the tractor's weight)",
-    ("straight_rough", "fx_hitch"): "RMS 2.39 kN vs 1.92 kN (1 % of the trailer's weight)",
-    ("step_steer_rough", "fx_hitch"): "RMS 2.02 kN vs 1.92 kN (1 % of the trailer's weight), 31 % of peak",
-    ("sine_sweep_rough", "fx_hitch"): "RMS 3.64 kN vs 2.94 kN (1 % of the trailer's weight), 68 % of peak",
-    ("sine_sweep_rough", "fy_hitch"): "RMS 10.7 % of the peak vs 10 %",
+    ("sine_sweep_rough", "fy_hitch"): "RMS 10.8 % of the peak vs 10 %",
 }
 
 _runs: dict[str, Run] = {}
@@ -96,6 +94,27 @@ def test_vertical_force_target(runs, name):
     bad = [f"{w}: RMS {s['fz_' + w][0]:.2f} %, max {s['fz_' + w][1]:.2f} %" for w in WHEELS
            if s["fz_" + w][0] > 2.0 or s["fz_" + w][1] > 5.0]
     assert not bad, "; ".join(bad)
+
+
+@pytest.mark.parametrize("name", ["dlc", "step_steer_rough", "sine_sweep_rough"])
+def test_hitch_x_row_beats_the_trailer_x_balance(runs, simulated, tmp_path, name):
+    """Xh from the two x balances blended by the masses, with each unit's drag
+    (dynamics.SQUARE_ROWS), against the trailer's x balance alone without the drag (the
+    estimator before 2026-12-25): at most 70 % of its RMS error, measured 30-62 % (dlc
+    1.34 → 0.40 kN, step_steer_rough 2.02 → 1.25, sine_sweep_rough 3.65 → 1.26); 70 %
+    leaves the worst of them a margin for another seed's noise, and a blend or a drag
+    that did nothing would be 100 %."""
+    folder = simulated(name)
+    text = (folder / "vehicle.toml").read_text()
+    assert text.count("drag_area = ") == 2
+    bare = tmp_path / "no_drag.toml"
+    bare.write_text("".join(line for line in text.splitlines(keepends=True)
+                            if not line.startswith("drag_area")))
+    new, old = runs(name), replay(folder, config=bare, hitch_x_weight=1.0)
+    assert rms(new.errors("fx_hitch")) <= 0.7 * rms(old.errors("fx_hitch"))
+    # The lateral forces do not pay for it (Xh enters their rows only through sin θ).
+    for force in LATERAL:
+        assert summary(new)[force][0] <= summary(old)[force][0] + 0.3, force
 
 
 def test_valid_after_convergence_on_another_rough_road(simulated):

@@ -83,17 +83,20 @@ def _close(fast, dense, rtol=SOLVE_RTOL):
 
 
 # --------------------------------------------------------------------------- square system
+@pytest.mark.parametrize("w", [None, 0.0, 0.5, 1.0])
 @pytest.mark.parametrize("trail", [0.0, 0.045])
-def test_square_system_matches_the_dense_matrix(rigid, trail):
-    """apply, solve and their transposes against A(δ, θ)[SQUARE_ROWS] and numpy.linalg,
-    over steering and articulation angles well beyond the manoeuvres' (±0.6 and ±1.2 rad)."""
+def test_square_system_matches_the_dense_matrix(rigid, trail, w):
+    """apply, solve and their transposes against ``square_rows`` of A(δ, θ) and
+    numpy.linalg, over steering and articulation angles well beyond the manoeuvres' (±0.6
+    and ±1.2 rad), for the masses' hitch-row weight (None), either x balance alone and
+    half of each."""
     rng = np.random.default_rng(7)
-    rows = list(dyn.SQUARE_ROWS)
-    sq = dyn.SquareSystem(rigid, trail)
+    sq = dyn.SquareSystem(rigid, trail, w)
+    assert sq.w == (dyn.hitch_x_weight(rigid) if w is None else w)
     for _ in range(200):
         delta, theta = rng.uniform(-0.6, 0.6), rng.uniform(-1.2, 1.2)
         A = dyn.system_matrix(delta, theta, rigid, trail)
-        W = A[rows]
+        W = dyn.square_rows(A, sq.w)
         sq.set_angles(delta, theta)
         F, r = rng.normal(0.0, 3e4, 8), rng.normal(0.0, 3e4, 8)
         _close(sq.apply(F.tolist()), W @ F)
@@ -101,6 +104,18 @@ def test_square_system_matches_the_dense_matrix(rigid, trail):
         _close(sq.apply_transposed(r.tolist()), W.T @ r)
         _close(sq.solve_transposed(F.tolist()), np.linalg.solve(W.T, F))
         assert sq.tractor_x(F.tolist()) == pytest.approx(A[5] @ F, rel=0, abs=SOLVE_RTOL * np.abs(F).max())
+        assert sq.trailer_x(F.tolist()) == pytest.approx(A[7] @ F, rel=0, abs=SOLVE_RTOL * np.abs(F).max())
+
+
+def test_hitch_x_row_at_full_trailer_weight_is_equation_8(rigid):
+    """w = 1: the square system is the one of equations 2, 3, 5, 1, 7, 4, 8, 9 (the
+    trailer's x balance for Xh, as before 2026-12-25); w = 0: equation 6 instead."""
+    A = dyn.system_matrix(0.1, -0.2, rigid, 0.045)
+    np.testing.assert_array_equal(dyn.square_rows(A, 1.0), A[[1, 2, 4, 0, 6, 3, 7, 8]])
+    np.testing.assert_array_equal(dyn.square_rows(A, 0.0), np.vstack([A[[1, 2, 4, 0, 6, 3]], -A[5], A[8]]))
+    b = list(range(9))
+    assert dyn.square_rhs(b, 1.0) == [1, 2, 4, 0, 6, 3, 7, 8]
+    assert dyn.square_rhs(b, 0.25) == [1, 2, 4, 0, 6, 3, 0.25 * 7 - 0.75 * 5, 8]
 
 
 # --------------------------------------------------------------------------- differentiator
@@ -208,10 +223,10 @@ def test_square_observers_track_the_dense_ones(rigid, dense, square):
     est_f, est_r, res_f, res_r = [], [], [], []
     for delta, theta, b in _observer_inputs(rigid):
         A = dyn.system_matrix(delta, theta, rigid, 0.045)
-        est_r.append(ref.update(*square_system(A, b, scale), 0.01).copy())
+        est_r.append(ref.update(*square_system(A, b, scale, sq.w), 0.01).copy())
         res_r.append(np.array(ref.residual))
         sq.set_angles(delta, theta)
-        est_f.append(fast.update(sq, [float(b[k]) for k in dyn.SQUARE_ROWS], 0.01))
+        est_f.append(fast.update(sq, dyn.square_rhs(b.tolist(), sq.w), 0.01))
         res_f.append(fast.residual)
     _close(est_f, est_r, DRIVE_RTOL)
     _close(res_f, res_r, DRIVE_RTOL)

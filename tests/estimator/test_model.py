@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import tomllib
 
@@ -43,6 +44,43 @@ def test_a_front_lateral_force_alone(params):
     lhs = dyn.system_matrix(0.0, 0.0, p) @ uF
     b = _b(p, r1_dot=p.lf * 1e4 / p.iz1, ay1=1e4 / p.m1)
     np.testing.assert_allclose(lhs, b, atol=1e-6)
+
+
+def test_aerodynamic_drag_by_hand(params):
+    """D = ½ρ·CdA·u|u|: the bundled tractor's 4.0 m² at 20 m/s is ½ × 1.2 × 4.0 × 400 =
+    960 N, against the motion when reversing."""
+    assert params.drag1 == 4.0 and params.drag2 == 1.5
+    assert dyn.aero_drag(4.0, 20.0) == pytest.approx(960.0)
+    assert dyn.aero_drag(4.0, -20.0) == pytest.approx(-960.0)
+
+
+def test_a_coasting_train_with_only_its_drag(params):
+    """No tyre force and no hitch force at 20 m/s: each unit decelerates by its own drag
+    (a = −D/M), and equations 6 and 8 close with every force zero; the list form of the
+    right-hand side is the same numbers."""
+    p = params
+    d1, d2 = dyn.aero_drag(p.drag1, 20.0), dyn.aero_drag(p.drag2, 20.0)
+    kw = dict(ax1=-d1 / p.m1, axt=-d2 / p.m2, speed_tractor=20.0, speed_trailer=20.0)
+    b = _b(p, **kw)
+    np.testing.assert_allclose(b, np.zeros(9), atol=1e-9)
+    k = dyn.KnownTerms(**{**dict(r1_dot=0.0, r2_dot=0.0, wf_dot=0.0, wr_dot=0.0, wt_dot=0.0, torque_front=0.0,
+                                 torque_rear=0.0, torque_trailer=0.0, ay1=0.0, ayt=0.0, fz_tractor_front=0.0,
+                                 fz_tractor_rear=0.0, fz_trailer=0.0, gear_ratio=1.0), **kw})
+    floats = dyn.right_hand_side_floats(p, k.r1_dot, k.r2_dot, k.wf_dot, k.wr_dot, k.wt_dot, k.torque_front,
+                                        k.torque_rear, k.torque_trailer, k.ax1, k.ay1, k.axt, k.ayt,
+                                        k.fz_tractor_front, k.fz_tractor_rear, k.fz_trailer, k.gear_ratio,
+                                        0.0, 20.0, 20.0)
+    assert floats == dyn.right_hand_side(k, p).tolist()
+    # Without the drag in the model the same coasting train reads as a hitch force:
+    # the trailer's x balance alone would give Xh = M2·axt − Ftx = −D2, the tractor's +D1.
+    assert d1 == pytest.approx(960.0) and d2 == pytest.approx(360.0)
+
+
+def test_hitch_x_weight_by_the_masses(params):
+    """w = M1²/(M1² + M2²): 8 t before 30 t gives 64 / 964 = 0.0664, the tractor's x
+    balance 93 % of the hitch's x row; equal masses would share it half and half."""
+    assert dyn.hitch_x_weight(params) == pytest.approx(64.0 / 964.0)
+    assert dyn.hitch_x_weight(dataclasses.replace(params, m2=params.m1)) == pytest.approx(0.5)
 
 
 def test_iso_steering_sign(params):
@@ -127,7 +165,7 @@ def _random_system(params, seed=0):
 @pytest.mark.parametrize("observer", [VariableGainSMO(), SuperTwistingObserver()], ids=["vgsmo", "sta"])
 def test_observer_converges_from_a_wrong_start_and_stops_chattering(params, observer):
     A, b, truth = _random_system(params)
-    W, y = square_system(A, b, row_scale(params))
+    W, y = square_system(A, b, row_scale(params), dyn.hitch_x_weight(params))
     observer.reset(truth + 1e5)  # every force 100 kN off
     est = []
     for _ in range(150):

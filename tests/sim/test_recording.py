@@ -221,10 +221,13 @@ def test_bundled_config_is_what_the_simulator_drives(scenario):
     assert text == bundled_configs()[scenario], "run python -m tyrewatch.sim.bundle"
     cfg = tomllib.loads(text)
     assert set(cfg) == {"tractor", "trailer", "axle"}
-    assert set(cfg["tractor"]) == INTERFACE_KEYS["tractor"]
-    assert set(cfg["trailer"]) == INTERFACE_KEYS["trailer"]
-    assert [a["name"] for a in cfg["axle"]] == ["front", "rear", "trailer1", "trailer2", "trailer3"]
+    # The INTERFACE.md keys, and tyrewatch's optional drag areas: the simulator's own.
     truck = default_truck(SCENARIOS[scenario].payload)
+    assert set(cfg["tractor"]) == INTERFACE_KEYS["tractor"] | {"drag_area"}
+    assert set(cfg["trailer"]) == INTERFACE_KEYS["trailer"] | {"drag_area"}
+    assert (cfg["tractor"]["drag_area"], cfg["trailer"]["drag_area"]) == (
+        truck.tractor.drag_area, truck.trailer.drag_area)
+    assert [a["name"] for a in cfg["axle"]] == ["front", "rear", "trailer1", "trailer2", "trailer3"]
     for axle, spec in zip(cfg["axle"], truck.axles, strict=True):
         assert set(axle) == INTERFACE_KEYS["axle"] | DAMPER_KEYS
         assert [axle[k] for k in sorted(DAMPER_KEYS)] == [getattr(spec, k) for k in sorted(DAMPER_KEYS)]

@@ -82,7 +82,21 @@ def summary(config: Config) -> list[str]:
     lines.append(f"  sum of the static axle loads {total / 1000:.1f} kN "
                  f"= {total / 9.81:.0f} kg × g (gross {gross:.0f} kg)")
     lines += _dampers(config)
+    lines.append(_drag(config))
     return lines
+
+
+def _drag(config: Config) -> str:
+    """The units' aerodynamic drag areas (docs/model.md § 1), or that none is given."""
+    from tyrewatch.estimator.dynamics import aero_drag
+
+    tr, tl = config.tractor.drag_area, config.trailer.drag_area
+    head = "  drag       "
+    if not tr and not tl:
+        return head + ("not given: the hitch force carries the aerodynamic drag "
+                       "(≈ 1 kN at 80 km/h; docs/model.md)")
+    d1, d2 = (aero_drag(a, 80 / 3.6) / 1000 for a in (tr, tl))
+    return head + f"Cd·A tractor {tr:g} m², trailer {tl:g} m² (at 80 km/h: {d1:.2f} and {d2:.2f} kN)"
 
 
 def _dampers(config: Config) -> list[str]:
@@ -117,6 +131,8 @@ def _estimator(config: Config) -> str:
                if getattr(e, name) != getattr(default, name)]
     text += (", the trailer's load weighed by its bellows on each drive" if e.trailer_load == "adopt"
              else ", the trailer's load as configured (a mismatch with the bellows is a fault)")
+    if e.hitch_x_weight is not None:
+        changed.append(f"hitch_x_weight {e.hitch_x_weight:g}")
     return text + (f"; tuned: {', '.join(changed)}" if changed else "")
 
 

@@ -110,6 +110,10 @@ class EstimatorParams:
     # The trailer's load: "adopt" the one the bellows weigh when it is not this config's
     # (payload.py), or "config": a mismatch is a fault (for a truck weighed per trip).
     trailer_load: str = "adopt"
+    # The trailer's x balance's share w in the hitch's x row (dynamics.SQUARE_ROWS):
+    # None = M1²/(M1² + M2²), the masses' inverse-variance weight (dynamics.hitch_x_weight),
+    # which follows an adopted trailer's mass; 1 = the trailer's x balance alone.
+    hitch_x_weight: float | None = None
 
     @classmethod
     def from_config(cls, cfg: Any, **overrides: Any) -> EstimatorParams:
@@ -222,7 +226,8 @@ class Estimator:
         self.p = p
         rp = p.rigid
         self.scale = row_scale(rp)
-        self.square = dyn.SquareSystem(rp, p.tyre_trail)
+        self.square = dyn.SquareSystem(rp, p.tyre_trail, p.hitch_x_weight)
+        self.hitch_weight = self.square.w
         scale_sq = [float(self.scale[k]) for k in dyn.SQUARE_ROWS]
         if p.method == "super_twisting":
             self.observer: Any = SquareSuperTwistingObserver(scale_sq, p.observer_k1, p.observer_k3)
@@ -577,7 +582,8 @@ class Estimator:
         speed = omega_t * rp.rwt
         scrub = dyn.scrub_moment(self._scrub_gain, r2, speed)
         b = dyn.right_hand_side_floats(rp, xdot[0], xdot[3], xdot[1], xdot[2], xdot[4], tf, tr, tt,
-                                       ax1, ay1, axt, ayt, loads[0], loads[1], loads[2], gear, scrub)
+                                       ax1, ay1, axt, ayt, loads[0], loads[1], loads[2], gear, scrub,
+                                       x[1] * rp.rw, x[4] * rp.rwt)
         ready = math.isfinite(delta) and math.isfinite(theta) and all(map(math.isfinite, b))
 
         # Steps 2 and 3: the forces, then the wheel loads they imply.
@@ -740,7 +746,7 @@ class Estimator:
         method = self.p.method
         if method in ("super_twisting", "smo"):
             obs = self.observer
-            forces = obs.update(self.square, [b[k] for k in dyn.SQUARE_ROWS], dt)
+            forces = obs.update(self.square, dyn.square_rhs(b, self.hitch_weight), dt)
             if self._observer_wound_up(obs):
                 # Started again as at power-up (from zero: the cold start the validity
                 # gates are made for), and not converged until it has caught up.
@@ -824,10 +830,13 @@ class Estimator:
         return self.state, stale, validity.outputs_valid(self.state, blank)
 
     def _plausible(self, forces: list[float], b: list[float]) -> bool:
-        """Gates on what the observer did not use: the tractor's x balance (the row left
-        out of the square system) must close within 10 % of the tractor's weight (20 % on a
-        rough road, ``Plausibility.rough_road``), and no lateral force may exceed the weight
-        it acts on.
+        """Gates on what the observer did not use: the two units' x balances, which the
+        square system holds only in their blend (the hitch's x row), must close together:
+        their residuals' sum, the train's x balance in which Xh cancels (but for
+        Xh·(1 − cosθ) + Yh·sinθ), within 10 % of the tractor's weight (20 % on a rough road,
+        ``Plausibility.rough_road``); and no lateral force may exceed the weight it acts on.
+        (With the trailer's x balance alone in the square system, as before 2026-12-25,
+        this was the tractor's x residual: the same sum, its other term zero.)
 
         On the B/C road the bodies' pitch and bounce shake the longitudinal accelerometer:
         fault-free, the x row's residual held for 0.1 s reaches 45-94 % of the 10 % limit
@@ -835,7 +844,8 @@ class Estimator:
         ms), against 22-40 % on the smooth roads."""
         if not all(map(math.isfinite, forces)):
             return False
-        x_row = abs(self.square.tractor_x(forces) - b[5])
+        sq = self.square
+        x_row = abs(sq.tractor_x(forces) - b[5] + sq.trailer_x(forces) - b[7])
         lateral = abs(forces[3]) + abs(forces[4]) + abs(forces[5])
         limit = 2.0 * self._x_row_limit if self.checks.rough_road else self._x_row_limit
         return x_row < limit and lateral < self._weight
@@ -906,7 +916,7 @@ _GATE_TOL = GATE_TOL_X1.tolist()
 _ALL_REQUIRED: Mapping[str, bool] = {}
 #: EstimatorParams fields a config's [estimator] table may set (config.EstimatorConfig).
 _TUNING_KEYS = ("method", "roll_gradient", "tyre_trail", "cornering_coefficient", "observer_k1",
-                "observer_k3", "smo_k_min", "smo_k_rel", "smo_tau", "trailer_load")
+                "observer_k3", "smo_k_min", "smo_k_rel", "smo_tau", "trailer_load", "hitch_x_weight")
 #: What each unit's bias learning (roll, accelerometers) needs: its yaw rate and wheels;
 #: then what each unit's roll from the springs needs: its bellows.
 _ALL_GROUP_BITS = sum(1 << b for b in validity.BIT.values())

@@ -18,14 +18,15 @@ acceleration there — both are corrected here):
     3  drive axle                 Ir·ω̇r = Tr − rw·Frx − Mrr,r,  Ir = Iw,r + Ie·(ig·i0)²
     4  trailer yaw about its CoG  Iz2·ṙ2 = lft(−Xh sinθ + Yh cosθ) − lrt·Fty
     5  trailer wheels             It·ω̇t = Tt − rw·Ftx − Mrr,t
-    6  tractor x                  M1·ax1 = Ffx cosδ − Ffy sinδ + Frx − Xh
+    6  tractor x                  M1·ax1 + D1 = Ffx cosδ − Ffy sinδ + Frx − Xh
     7  tractor y                  M1·ay1 = Ffx sinδ + Ffy cosδ + Fry − Yh
-    8  trailer x (trailer axes)   M2·axt = Ftx + Xh cosθ + Yh sinθ
+    8  trailer x (trailer axes)   M2·axt + D2 = Ftx + Xh cosθ + Yh sinθ
     9  trailer y (trailer axes)   M2·ayt = Fty − Xh sinθ + Yh cosθ
 
 with ax, ay the acceleration of each unit's centre of gravity (not what its
 accelerometer reads: see ``cog_acceleration``), Mrr = f·Fz·rw the rolling-resistance
-moment, θ = ψ_trailer − ψ_tractor.
+moment, D = ½ρ·CdA·u|u| each unit's aerodynamic drag (``aero_drag``), θ = ψ_trailer −
+ψ_tractor.
 """
 
 from __future__ import annotations
@@ -38,15 +39,21 @@ from typing import Any
 import numpy as np
 
 G = 9.81
+AIR_DENSITY = 1.2  # kg/m³, as the simulator's (sea level, 20 °C); a user's CdA absorbs the rest
 FORCE_NAMES = ("Ffx", "Frx", "Ftx", "Ffy", "Fry", "Fty", "Xh", "Yh")
 ROW_NAMES = ("yaw_tractor", "wheel_front", "wheel_rear", "yaw_trailer", "wheel_trailer",
              "x_tractor", "y_tractor", "x_trailer", "y_trailer")
 # The square system of the observer (MODEL.md §3): for each unknown, in uF order, the
 # equation whose coefficient on it is the diagonal — Ffx←front wheel, Frx←drive axle,
-# Ftx←trailer wheels, Ffy←tractor yaw, Fry←tractor y, Fty←trailer yaw, Xh←trailer x,
-# Yh←trailer y. The tractor's x equation is the one left out: it also carries the
-# tractor's aerodynamic drag, which no input measures.
+# Ftx←trailer wheels, Ffy←tractor yaw, Fry←tractor y, Fty←trailer yaw, Xh←the hitch's x
+# row, Yh←trailer y. The hitch's x row (position ``HITCH_X``) is not one equation but the
+# blend w·(8) − (1 − w)·(6) of the two units' x balances (``hitch_x_row``): each gives
+# Xh, from accelerometers whose errors are weighed by the two masses, so the lighter
+# tractor's is the better one (docs/model.md § 2). With w = 1 it is the trailer's x
+# equation alone, as before 2026-12-25.
 SQUARE_ROWS = (1, 2, 4, 0, 6, 3, 7, 8)
+HITCH_X = 6  # the position in SQUARE_ROWS of the hitch's x row
+X_TRACTOR, X_TRAILER = 5, 7  # the two x balances' indices among the nine equations
 
 
 @dataclass(frozen=True)
@@ -74,6 +81,8 @@ class RigidParams:
     rr2: float
     engine_reference_torque: float
     steering_ratio: float
+    drag1: float = 0.0  # m², the tractor's CdA (optional config key; 0: no drag)
+    drag2: float = 0.0  # m², the trailer's
 
     @classmethod
     def from_config(cls, tractor: Any, trailer: Any) -> RigidParams:
@@ -90,6 +99,7 @@ class RigidParams:
             efficiency=t("driveline_efficiency"), rr1=t("rolling_resistance"),
             rr2=s("rolling_resistance"), engine_reference_torque=t("engine_reference_torque"),
             steering_ratio=t("steering_ratio"),
+            drag1=t("drag_area", 0.0), drag2=s("drag_area", 0.0),
         )
 
     def drive_axle_inertia(self, gear_ratio: float) -> float:
@@ -97,10 +107,56 @@ class RigidParams:
         return self.i_rear + self.i_driveline * (gear_ratio * self.final_drive) ** 2
 
 
+_REQUIRED = object()
+
+
 def _get(obj: Any):
-    if isinstance(obj, dict):
-        return lambda k: float(obj[k])
-    return lambda k: float(getattr(obj, k))
+    def get(k: str, default: Any = _REQUIRED) -> float:
+        if isinstance(obj, dict):
+            v = obj[k] if default is _REQUIRED else obj.get(k, default)
+        else:
+            v = getattr(obj, k) if default is _REQUIRED else getattr(obj, k, default)
+        return float(v)
+    return get
+
+
+def aero_drag(drag_area: float, speed: float) -> float:
+    """D = ½ρ·CdA·u|u|, N: a unit's aerodynamic drag in still air (its rows 6 and 8).
+
+    Left out, it is carried by the hitch force: the tractor's (4 m² in the simulator)
+    is 1.2 kN at 80 km/h, and the hitch's x row takes Xh mostly from the tractor's x
+    balance."""
+    return 0.5 * AIR_DENSITY * drag_area * speed * abs(speed)
+
+
+def hitch_x_weight(p: RigidParams) -> float:
+    """w of the hitch's x row, the share of the trailer's x balance (``SQUARE_ROWS``):
+    M1²/(M1² + M2²), the inverse-variance weight of the two units' x balances when their
+    accelerometers' errors (the same m/s² on each: noise, pitch on a rough road) dominate,
+    since each is multiplied by its unit's mass. 0.07 for the loaded trailer's 30 t behind
+    8 t, 0.14 for the part load's 19.6 t."""
+    return p.m1 * p.m1 / (p.m1 * p.m1 + p.m2 * p.m2)
+
+
+def hitch_x_row(rows: Any, w: float) -> Any:
+    """w·(8) − (1 − w)·(6): the hitch's x row from the nine rows of A or of b (arrays
+    or, for b, a sequence of floats)."""
+    return w * rows[X_TRAILER] - (1.0 - w) * rows[X_TRACTOR]
+
+
+def square_rows(rows: np.ndarray, w: float) -> np.ndarray:
+    """The eight rows of the square system (``SQUARE_ROWS``, with the hitch's x row at
+    ``HITCH_X``) from the nine rows of A (9 × 8) or b (9)."""
+    out = rows[list(SQUARE_ROWS)].astype(float)
+    out[HITCH_X] = hitch_x_row(rows, w)
+    return out
+
+
+def square_rhs(b: Sequence[float], w: float) -> list[float]:
+    """``square_rows`` of b as floats (the per-cycle path)."""
+    out = [b[k] for k in SQUARE_ROWS]
+    out[HITCH_X] = w * b[X_TRAILER] - (1.0 - w) * b[X_TRACTOR]
+    return out
 
 
 def system_matrix(delta: float, theta: float, p: RigidParams, trail: float = 0.0) -> np.ndarray:
@@ -148,6 +204,8 @@ class KnownTerms:
     fz_trailer: float
     gear_ratio: float
     trailer_scrub_moment: float = 0.0  # N m, yaw moment of the tridem's spread (see below)
+    speed_tractor: float = 0.0  # m/s, each unit's speed for its aerodynamic drag
+    speed_trailer: float = 0.0
 
 
 def right_hand_side(k: KnownTerms, p: RigidParams) -> np.ndarray:
@@ -159,9 +217,9 @@ def right_hand_side(k: KnownTerms, p: RigidParams) -> np.ndarray:
         k.torque_rear - i_rear * k.wr_dot - p.rr1 * k.fz_tractor_rear * p.rw,
         p.iz2 * k.r2_dot - k.trailer_scrub_moment,
         k.torque_trailer - p.i_trailer * k.wt_dot - p.rr2 * k.fz_trailer * p.rwt,
-        p.m1 * k.ax1,
+        p.m1 * k.ax1 + aero_drag(p.drag1, k.speed_tractor),
         p.m1 * k.ay1,
-        p.m2 * k.axt,
+        p.m2 * k.axt + aero_drag(p.drag2, k.speed_trailer),
         p.m2 * k.ayt,
     ])
 
@@ -170,19 +228,21 @@ def right_hand_side_floats(p: RigidParams, r1_dot: float, r2_dot: float, wf_dot:
                            wt_dot: float, torque_front: float, torque_rear: float, torque_trailer: float,
                            ax1: float, ay1: float, axt: float, ayt: float, fz_tractor_front: float,
                            fz_tractor_rear: float, fz_trailer: float, gear_ratio: float,
-                           trailer_scrub_moment: float = 0.0) -> list[float]:
+                           trailer_scrub_moment: float = 0.0, speed_tractor: float = 0.0,
+                           speed_trailer: float = 0.0) -> list[float]:
     """``right_hand_side`` as a list of floats, the ``KnownTerms`` fields as arguments
     (the per-cycle path: no dataclass, no array)."""
     i_rear = p.drive_axle_inertia(gear_ratio)
+    rho = 0.5 * AIR_DENSITY
     return [
         p.iz1 * r1_dot,
         torque_front - p.i_front * wf_dot - p.rr1 * fz_tractor_front * p.rw,
         torque_rear - i_rear * wr_dot - p.rr1 * fz_tractor_rear * p.rw,
         p.iz2 * r2_dot - trailer_scrub_moment,
         torque_trailer - p.i_trailer * wt_dot - p.rr2 * fz_trailer * p.rwt,
-        p.m1 * ax1,
+        p.m1 * ax1 + rho * p.drag1 * speed_tractor * abs(speed_tractor),
         p.m1 * ay1,
-        p.m2 * axt,
+        p.m2 * axt + rho * p.drag2 * speed_trailer * abs(speed_trailer),
         p.m2 * ayt,
     ]
 
@@ -254,28 +314,32 @@ class SquareSystem:
     """The observer's eight equations (``SQUARE_ROWS``) with A's fixed sparsity used.
 
     Numbering: vectors of rows are in ``SQUARE_ROWS`` order (k = 0…7 ↔ equations 2, 3,
-    5, 1, 7, 4, 8, 9), vectors of unknowns in uF order; then the diagonal of the square
-    matrix pairs row k with unknown k. Of its 64 entries 20 are non-zero and only cos/sin
-    of δ and θ change from cycle to cycle, so ``set_angles`` is the whole per-cycle
-    set-up and ``solve`` eliminates the unknowns in closed form (the square system of
-    docs/model.md, section 2):
+    5, 1, 7, 4, the hitch's x row, 9), vectors of unknowns in uF order; then the diagonal
+    of the square matrix pairs row k with unknown k. Only cos/sin of δ and θ change from
+    cycle to cycle, so ``set_angles`` is the whole per-cycle set-up and ``solve``
+    eliminates the unknowns in closed form (the square system of docs/model.md, section 2):
 
     - the wheel equations give the longitudinal tyre forces alone: Ffx = r₀/rw,
       Frx = r₁/rw, Ftx = r₂/rwt;
-    - the trailer's equations 8, 9 and 4 in the hitch force's trailer-axes components
-      P = Xh cosθ + Yh sinθ and Q = −Xh sinθ + Yh cosθ: P = r₆ − Ftx,
-      Q = (r₅ + (lrt + t) r₇)/(lft + lrt + t), Fty = r₇ − Q, then (Xh, Yh) by the
-      inverse rotation;
-    - the tractor's equations 1 and 7 leave a 2 × 2 system in Ffy and Fry.
+    - the trailer's equations 4 and 9 give the hitch force's lateral component in
+      trailer axes, Q = −Xh sinθ + Yh cosθ = (r₅ + (lrt + t) r₇)/(lft + lrt + t), and
+      Fty = r₇ − Q;
+    - the tractor's equations 1 and 7 give Ffy = α + β·Yh (and Fry) once Yh is known;
+    - the hitch's x row w·(8) − (1 − w)·(6), with Ffy = α + β·Yh put in, and Q leave a
+      2 × 2 system in Xh and Yh.
 
-    Its determinant, rw²·rwt·(lft + lrt + t)·((lf + lr + t)·cosδ − t), vanishes only at
-    |δ| ≈ 90°. ``tyrewatch.estimator.reference`` keeps the dense form (``system_matrix``
-    and ``numpy.linalg.solve``) that the tests compare this with.
+    Its determinant, rw²·rwt·(lft + lrt + t)·((lf + lr + t)·cosδ − t)·Δ with
+    Δ = (w cosθ + 1 − w)·cosθ + (w sinθ + (1 − w)·β sinδ)·sinθ (1 at w = 1; ≥ 0.95 at
+    |δ|, |θ| ≤ 30° for any w), vanishes only at |δ| ≈ 90°.
+    ``tyrewatch.estimator.reference`` keeps the dense form (``square_rows`` of
+    ``system_matrix`` and ``numpy.linalg.solve``) that the tests compare this with.
     """
 
-    def __init__(self, p: RigidParams, trail: float = 0.0):
+    def __init__(self, p: RigidParams, trail: float = 0.0, w: float | None = None):
         self.lf, self.lh, self.lft, self.rw, self.rwt = p.lf, p.lh, p.lft, p.rw, p.rwt
         self.trail = trail
+        self.w = hitch_x_weight(p) if w is None else float(w)
+        self.v = 1.0 - self.w  # the tractor's x balance's share
         self.lr_t = p.lr + trail  # rear tyres' lever arm with the aligning moment
         self.lrt_t = p.lrt + trail
         self.trailer_arm = p.lft + self.lrt_t  # lft + lrt + t
@@ -289,11 +353,17 @@ class SquareSystem:
         self.lf_cd_t = self.lf * self.cd - self.trail  # A[0, Ffy]
         self.lf_sd = self.lf * self.sd  # A[0, Ffx]
         self.tractor_det = self.tractor_arm * self.cd - self.trail
+        w, v = self.w, self.v
+        self.beta = (self.lr_t - self.lh) / self.tractor_det  # ∂Ffy/∂Yh through rows 1 and 7
+        self.x_xh = w * self.ct + v  # the hitch's x row's coefficients on Xh, Yh (with Ffy = α + βYh)
+        self.x_yh = w * self.st + v * self.sd * self.beta
+        self.hitch_det = self.x_xh * self.ct + self.x_yh * self.st  # Δ
 
     def apply(self, F: Sequence[float]) -> list[float]:
         """A_sq·F, the eight left-hand sides in ``SQUARE_ROWS`` order."""
         ffx, frx, ftx, ffy, fry, fty, xh, yh = F
         cd, sd, ct, st, lft = self.cd, self.sd, self.ct, self.st, self.lft
+        w, v = self.w, self.v
         return [
             self.rw * ffx,  # 2 front wheels
             self.rw * frx,  # 3 drive axle
@@ -301,13 +371,17 @@ class SquareSystem:
             self.lf_sd * ffx + self.lf_cd_t * ffy - self.lr_t * fry + self.lh * yh,  # 1 tractor yaw
             sd * ffx + cd * ffy + fry - yh,  # 7 tractor y
             -self.lrt_t * fty - lft * st * xh + lft * ct * yh,  # 4 trailer yaw
-            ftx + ct * xh + st * yh,  # 8 trailer x
+            w * (ftx + ct * xh + st * yh) - v * (cd * ffx + frx - sd * ffy - xh),  # w·(8) − (1−w)·(6)
             fty - st * xh + ct * yh,  # 9 trailer y
         ]
 
     def tractor_x(self, F: Sequence[float]) -> float:
-        """Equation 6's left-hand side (the row the square system leaves out)."""
+        """Equation 6's left-hand side."""
         return self.cd * F[0] + F[1] - self.sd * F[3] - F[6]
+
+    def trailer_x(self, F: Sequence[float]) -> float:
+        """Equation 8's left-hand side."""
+        return F[2] + self.ct * F[6] + self.st * F[7]
 
     def solve(self, r: Sequence[float]) -> list[float]:
         """F with A_sq·F = r (r in ``SQUARE_ROWS`` order): the elimination above."""
@@ -316,11 +390,13 @@ class SquareSystem:
         ffx = r0 / self.rw
         frx = r1 / self.rw
         ftx = r2 / self.rwt
-        p = r6 - ftx  # equation 8
         q = (r5 + self.lrt_t * r7) / self.trailer_arm  # equations 4 and 9
         fty = r7 - q
-        xh = ct * p - st * q
-        yh = st * p + ct * q
+        # Equations 1 and 7 with Yh = 0: Ffy = α + β·Yh.
+        alpha = (r3 - self.lf_sd * ffx + self.lr_t * (r4 - sd * ffx)) / self.tractor_det
+        x = r6 - self.w * ftx + self.v * (cd * ffx + frx - sd * alpha)  # the hitch's x row's known part
+        xh = (ct * x - self.x_yh * q) / self.hitch_det
+        yh = (self.x_xh * q + st * x) / self.hitch_det
         c1 = r3 - self.lf_sd * ffx - self.lh * yh  # equation 1 without the known terms
         c7 = r4 - sd * ffx + yh  # equation 7 likewise
         ffy = (c1 + self.lr_t * c7) / self.tractor_det
@@ -331,30 +407,39 @@ class SquareSystem:
         """A_sqᵀ·u (u in ``SQUARE_ROWS`` order, the result in uF order)."""
         u0, u1, u2, u3, u4, u5, u6, u7 = u
         cd, sd, ct, st, lft = self.cd, self.sd, self.ct, self.st, self.lft
+        w, v = self.w, self.v
         return [
-            self.rw * u0 + self.lf_sd * u3 + sd * u4,
-            self.rw * u1,
-            self.rwt * u2 + u6,
-            self.lf_cd_t * u3 + cd * u4,
+            self.rw * u0 + self.lf_sd * u3 + sd * u4 - v * cd * u6,
+            self.rw * u1 - v * u6,
+            self.rwt * u2 + w * u6,
+            self.lf_cd_t * u3 + cd * u4 + v * sd * u6,
             -self.lr_t * u3 + u4,
             -self.lrt_t * u5 + u7,
-            -lft * st * u5 + ct * u6 - st * u7,
-            self.lh * u3 - u4 + lft * ct * u5 + st * u6 + ct * u7,
+            -lft * st * u5 + self.x_xh * u6 - st * u7,
+            self.lh * u3 - u4 + lft * ct * u5 + w * st * u6 + ct * u7,
         ]
 
-    def solve_transposed(self, w: Sequence[float]) -> list[float]:
-        """u with A_sqᵀ·u = w (w in uF order, u in ``SQUARE_ROWS`` order): the same
-        elimination on the columns (Ffy, Fry columns first, then the trailer's)."""
-        w_ffx, w_frx, w_ftx, w_ffy, w_fry, w_fty, w_xh, w_yh = w
+    def solve_transposed(self, wv: Sequence[float]) -> list[float]:
+        """u with A_sqᵀ·u = wv (wv in uF order, u in ``SQUARE_ROWS`` order): the same
+        elimination on the columns: the Ffy and Fry columns give u₃ = γ + ε·u₆ and u₄,
+        the Fty column u₇ from u₅, then the Xh and Yh columns a 2 × 2 system in u₆ and
+        (lft + lrt + t)·u₅."""
+        w_ffx, w_frx, w_ftx, w_ffy, w_fry, w_fty, w_xh, w_yh = wv
         cd, sd, ct, st = self.cd, self.sd, self.ct, self.st
-        u3 = (w_ffy - cd * w_fry) / self.tractor_det
+        w, v = self.w, self.v
+        gamma = (w_ffy - cd * w_fry) / self.tractor_det
+        eps = -v * sd / self.tractor_det
+        arm = self.lh - self.lr_t
+        ry = w_yh + w_fry - ct * w_fty - arm * gamma  # the Yh column without u₃'s known part
+        rx = w_xh + st * w_fty
+        c_y = w * st + arm * eps
+        det = self.x_xh * ct + c_y * st
+        u6 = (ct * rx + st * ry) / det
+        u5 = (self.x_xh * ry - c_y * rx) / det / self.trailer_arm
+        u3 = gamma + eps * u6
         u4 = w_fry + self.lr_t * u3
-        u0 = (w_ffx - self.lf_sd * u3 - sd * u4) / self.rw
-        u1 = w_frx / self.rw
-        w_y = w_yh - self.lh * u3 + u4  # the Yh column without the tractor's rows
-        u6 = ct * w_xh + st * w_y
-        g = -st * w_xh + ct * w_y  # = lft·u5 + u7
-        u5 = (g - w_fty) / self.trailer_arm
         u7 = w_fty + self.lrt_t * u5
-        u2 = (w_ftx - u6) / self.rwt
+        u0 = (w_ffx - self.lf_sd * u3 - sd * u4 + v * cd * u6) / self.rw
+        u1 = (w_frx + v * u6) / self.rw
+        u2 = (w_ftx - w * u6) / self.rwt
         return [u0, u1, u2, u3, u4, u5, u6, u7]

@@ -1,9 +1,10 @@
 """Step 2: the sliding-mode observers of the eight unknown forces (MODEL.md §3).
 
 Both observers see the same thing each cycle: the square system W(u)·uF = y built
-from eight of the nine equations of ``dynamics`` (``SQUARE_ROWS``), with y from the
-measurements and the differentiator. The error they drive to zero is the residual
-s = y − W·X̂2 (= W·X̃2, MODEL.md §3), so neither needs the true forces.
+from the nine equations of ``dynamics`` (``SQUARE_ROWS``: seven of them, and the blend
+of the two x balances for Xh), with y from the measurements and the differentiator. The
+error they drive to zero is the residual s = y − W·X̂2 (= W·X̃2, MODEL.md §3), so
+neither needs the true forces.
 
 - ``VariableGainSMO`` — the paper's observer, eqs. (25)-(28):
   X̂2' = K1·sign(W X̃2), K1 = Wᵀ(u)·K2, K2 = diag(k2i) > 0, with the gains k2i growing
@@ -32,7 +33,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from tyrewatch.estimator.dynamics import SQUARE_ROWS, RigidParams, SquareSystem
+from tyrewatch.estimator.dynamics import SQUARE_ROWS, RigidParams, SquareSystem, square_rows
 
 N_FORCES = 8
 
@@ -43,11 +44,13 @@ def row_scale(p: RigidParams) -> np.ndarray:
     return np.array([wheelbase, p.rw, p.rw, p.lft + p.lrt, p.rwt, 1.0, 1.0, 1.0, 1.0])
 
 
-def square_system(A: np.ndarray, b: np.ndarray, scale: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(W, y): the eight rows of MODEL.md §3 in ``SQUARE_ROWS`` order, in newtons."""
-    rows = list(SQUARE_ROWS)
-    s = scale[rows]
-    return A[rows] / s[:, None], b[rows] / s
+def square_system(A: np.ndarray, b: np.ndarray, scale: np.ndarray, w: float
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """(W, y): the eight rows of MODEL.md §3 in ``SQUARE_ROWS`` order, in newtons, the
+    hitch's x row the blend of the two x balances with the trailer's share ``w``
+    (``dynamics.square_rows``; both x rows are in newtons already)."""
+    s = scale[list(SQUARE_ROWS)]
+    return square_rows(A, w) / s[:, None], square_rows(b, w) / s
 
 
 def sign_injection(W: np.ndarray, residual: np.ndarray, k2: np.ndarray) -> np.ndarray:

@@ -295,6 +295,7 @@ class ReferenceEstimator:
         self.diff = differentiator(5)
         self._last_used = np.full(5, -math.inf)
         self.scale = row_scale(rp)
+        self.hitch_weight = dyn.hitch_x_weight(rp) if p.hitch_x_weight is None else p.hitch_x_weight
         if p.method == "super_twisting":
             self.observer: Any = SuperTwistingObserver()
         elif p.method == "smo":
@@ -401,7 +402,8 @@ class ReferenceEstimator:
         speed = get("omega_trailer") * rp.rwt
         scrub = dyn.tridem_scrub_moment(r2, speed, self._trailer_x, loads[2], p.cornering_coefficient)
         known = dyn.KnownTerms(xdot[0], xdot[3], xdot[1], xdot[2], xdot[4], tf, tr, tt,
-                               ax1, ay1, axt, ayt, loads[0], loads[1], loads[2], gear, scrub)
+                               ax1, ay1, axt, ayt, loads[0], loads[1], loads[2], gear, scrub,
+                               float(x[1]) * rp.rw, float(x[4]) * rp.rwt)
         A = dyn.system_matrix(delta, theta, rp, p.tyre_trail)
         b = dyn.right_hand_side(known, rp)
         values: dict[str, float | None] = dict.fromkeys(OUTPUT_NAMES)
@@ -412,7 +414,7 @@ class ReferenceEstimator:
             elif p.method == "kalman":
                 forces = self.observer.update(A / self.scale[:, None], b / self.scale, dt)
             else:
-                W, y = square_system(A, b, self.scale)
+                W, y = square_system(A, b, self.scale, self.hitch_weight)
                 forces = self.observer.update(W, y, dt)
             f = dict(zip(dyn.FORCE_NAMES, forces.tolist(), strict=True))
             values.update(fx_front=f["Ffx"], fx_rear=f["Frx"], fx_trailer=f["Ftx"], fx_hitch=f["Xh"],
@@ -460,15 +462,15 @@ class ReferenceEstimator:
                          "roll_gradient_tractor": roll1.gradient, "roll_gradient_trailer": roll2.gradient})
 
     def _plausible(self, A: np.ndarray, b: np.ndarray, values: Mapping[str, float | None]) -> bool:
-        """Gates on what the observer did not use: the tractor's x balance (the row left
-        out of the square system) must close within 10 % of the tractor's weight, and no
-        lateral force may exceed the weight it acts on."""
+        """Gates on what the observer did not use: the two x balances' residuals, summed
+        (the train's x balance), must close within 10 % of the tractor's weight, and no
+        lateral force may exceed the weight it acts on (``Estimator._plausible``)."""
         rp = self.p.rigid
         forces = np.array([values[n] for n in ("fx_front", "fx_rear", "fx_trailer", "fy_front",
                                                "fy_rear", "fy_trailer", "fx_hitch", "fy_hitch")])
         if not np.all(np.isfinite(forces)):
             return False
-        x_row = abs(float(A[5] @ forces - b[5]))
+        x_row = abs(float(A[5] @ forces - b[5] + A[7] @ forces - b[7]))
         weight = (rp.m1 + rp.m2) * dyn.G
         lateral = abs(forces[3]) + abs(forces[4]) + abs(forces[5])
         return x_row < 0.1 * rp.m1 * dyn.G and lateral < weight

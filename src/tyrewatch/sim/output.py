@@ -168,6 +168,7 @@ def vehicle_toml(truck: Truck, title: str) -> str:
         f"engine_reference_torque = {_f(tk.engine_reference_torque, 1)}",
         f"final_drive_ratio = {_f(tk.final_drive_ratio, 3)}",
         f"driveline_efficiency = {_f(tk.driveline_efficiency, 3)}",
+        f"drag_area = {_f(tr.drag_area, 2)}             # m², Cd·A of the tractor's share of the drag",
         "",
         "[trailer]",
         f"mass = {_f(tk.unit_mass(1), 1)}",
@@ -179,6 +180,7 @@ def vehicle_toml(truck: Truck, title: str) -> str:
         f"rolling_resistance = {_f(tk.rolling_resistance)}",
         f"wheel_radius = {_f(tk.wheel_radius)}",
         f"wheel_inertia = {_f(sum(2 * a.wheel_inertia for a in t_axles), 1)}     # kg m², all trailer wheels",
+        f"drag_area = {_f(tl.drag_area, 2)}",
     ]
     for a in tk.axles:
         xc = xc1 if a.unit == 0 else xc2
