@@ -76,6 +76,25 @@ def test_a_coasting_train_with_only_its_drag(params):
     assert d1 == pytest.approx(960.0) and d2 == pytest.approx(360.0)
 
 
+def test_a_stopped_wheel_feels_no_brake_torque_and_no_rolling_resistance(params):
+    """A brake's torque is its capacity only while the wheel spins: tanh(ω/ω_h), 0 for a
+    held wheel (its tyre force then ≈ 0 on level ground, not capacity / r), ± full
+    capacity from ω ≈ 2 rad/s (1 m/s) in either direction, NaN (speed unknown): full."""
+    assert dyn.spin(0.0) == 0.0
+    assert dyn.spin(2.0) == pytest.approx(1.0, abs=1e-3) and dyn.spin(-2.0) == pytest.approx(-1.0, abs=1e-3)
+    assert dyn.spin(dyn.HOLD_OMEGA) == pytest.approx(math.tanh(1.0))
+    assert dyn.spin(math.nan) == 1.0
+    p = params
+    brake = (6000.0, 9000.0, 22000.0)  # N m, gain × pressure per group, the stop of stop_go
+    held = dyn.wheel_torques(0.0, 1.0, *brake, p, (0.0, 0.0, 0.0))
+    assert held == (0.0, 0.0, 0.0)
+    b = _b(p, torque_front=held[0], torque_rear=held[1], torque_trailer=held[2], fz_tractor_front=6e4,
+           fz_tractor_rear=1e5, fz_trailer=1.9e5, spin_front=0.0, spin_rear=0.0, spin_trailer=0.0)
+    assert b[1] == b[2] == b[4] == 0.0  # the wheel rows: no longitudinal tyre force
+    rolling = dyn.wheel_torques(0.0, 1.0, *brake, p)
+    assert rolling == (-6000.0, -9000.0, -22000.0)
+
+
 def test_hitch_x_weight_by_the_masses(params):
     """w = M1²/(M1² + M2²): 8 t before 30 t gives 64 / 964 = 0.0664, the tractor's x
     balance 93 % of the hitch's x row; equal masses would share it half and half."""

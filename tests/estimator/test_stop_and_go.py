@@ -35,13 +35,25 @@ def test_driving_off_from_a_stop_is_not_a_load_fault(simulated, trailer_load):
     assert not np.any(r.state == State.FAULT)
     first = int(np.argmax(r.state == State.VALID))
     assert first * 0.01 < 0.5
-    # Not valid after that only while the truck comes to rest: the brakes then hold the
-    # wheels with less torque than their pressure gives, and the tractor's x balance
-    # misses by up to 35 kN for 0.5 s (its gate: 7.8 kN held 0.1 s). Degraded, honestly.
-    off = _seconds(r, [State.STARTING, State.CONVERGING, State.DEGRADED, State.FAULT])
-    off = off[off > first * 0.01]
-    assert off.size and off.min() > STOP - 0.2 and off.max() < STOP + 0.6, off
-    assert set(r.state[r.state != State.VALID][first:]) == {State.DEGRADED}
+    # Valid from then on, the stop included: the brakes' torque in the wheel equations
+    # fades as the wheels stop (dynamics.spin). With the full capacity there, the x
+    # balance missed by up to 35 kN and the estimate was degraded for 0.47 s at the stop.
+    assert np.all(r.state[first:] == State.VALID), _seconds(r, [State.DEGRADED, State.FAULT])
+
+
+def test_the_forces_follow_the_truck_to_rest(simulated):
+    """From 0.5 s before the truck stops to 1 s after: each longitudinal force's RMS
+    error within the release target, 15 % of its peak in the braking (measured 2.0-3.6 %;
+    with the brakes' full capacity held at a standstill the trailer's read −45 kN against
+    the truth's −15 kN to 0, ≈ 40 %)."""
+    r = replay(simulated("stop_go"))
+    t = np.arange(len(r.state)) * 0.01
+    stopping = (t > STOP - 0.5) & (t < STOP + 1.0)
+    braking = (t > 3.0) & (t < STOP)
+    for name in ("fx_front", "fx_rear", "fx_trailer", "fx_hitch"):
+        err = r.estimate[name][stopping] - r.truth[name][stopping]
+        peak = np.max(np.abs(r.truth[name][braking]))
+        assert np.sqrt(np.mean(err * err)) <= 0.15 * peak, (name, np.sqrt(np.mean(err * err)), peak)
 
 
 def test_at_a_standstill_the_forces_are_about_zero(simulated):

@@ -576,14 +576,15 @@ class Estimator:
         axt = self._bias_t.correct(axt, rp.rwt * xdot[4] if learn2 else math.nan, brake_t, dt)
         ax1 = self._bias_1.correct(ax1, rp.rw * xdot[1] if learn1 else math.nan, brake_f, dt)
 
+        spins = (dyn.spin(x[1]), dyn.spin(x[2]), dyn.spin(x[4]))
         tf, tr, tt = dyn.wheel_torques(engine, gear, _zero_nan(brake_f), _zero_nan(brake_r),
-                                       _zero_nan(brake_t), rp)
+                                       _zero_nan(brake_t), rp, spins)
         loads = self._loads
         speed = omega_t * rp.rwt
         scrub = dyn.scrub_moment(self._scrub_gain, r2, speed)
         b = dyn.right_hand_side_floats(rp, xdot[0], xdot[3], xdot[1], xdot[2], xdot[4], tf, tr, tt,
                                        ax1, ay1, axt, ayt, loads[0], loads[1], loads[2], gear, scrub,
-                                       x[1] * rp.rw, x[4] * rp.rwt)
+                                       x[1] * rp.rw, x[4] * rp.rwt, *spins)
         ready = math.isfinite(delta) and math.isfinite(theta) and all(map(math.isfinite, b))
 
         # Steps 2 and 3: the forces, then the wheel loads they imply.

@@ -14,7 +14,7 @@ and take the tractor's yaw about the hitch, which silently assumes no lateral
 acceleration there — both are corrected here):
 
     1  tractor yaw about its CoG  Iz1·ṙ1 = lf(Ffx sinδ + Ffy cosδ) − lr·Fry + lh·Yh
-    2  front wheels               If·ω̇f = Tf − rw·Ffx − Mrr,f
+    2  front wheels               If·ω̇f = Tf − rw·Ffx − Mrr,f   (brakes, Mrr × ``spin``)
     3  drive axle                 Ir·ω̇r = Tr − rw·Frx − Mrr,r,  Ir = Iw,r + Ie·(ig·i0)²
     4  trailer yaw about its CoG  Iz2·ṙ2 = lft(−Xh sinθ + Yh cosθ) − lrt·Fty
     5  trailer wheels             It·ω̇t = Tt − rw·Ftx − Mrr,t
@@ -206,6 +206,9 @@ class KnownTerms:
     trailer_scrub_moment: float = 0.0  # N m, yaw moment of the tridem's spread (see below)
     speed_tractor: float = 0.0  # m/s, each unit's speed for its aerodynamic drag
     speed_trailer: float = 0.0
+    spin_front: float = 1.0  # ``spin`` of each group's wheels, for the rolling resistance
+    spin_rear: float = 1.0
+    spin_trailer: float = 1.0
 
 
 def right_hand_side(k: KnownTerms, p: RigidParams) -> np.ndarray:
@@ -213,10 +216,10 @@ def right_hand_side(k: KnownTerms, p: RigidParams) -> np.ndarray:
     i_rear = p.drive_axle_inertia(k.gear_ratio)
     return np.array([
         p.iz1 * k.r1_dot,
-        k.torque_front - p.i_front * k.wf_dot - p.rr1 * k.fz_tractor_front * p.rw,
-        k.torque_rear - i_rear * k.wr_dot - p.rr1 * k.fz_tractor_rear * p.rw,
+        k.torque_front - p.i_front * k.wf_dot - p.rr1 * k.fz_tractor_front * p.rw * k.spin_front,
+        k.torque_rear - i_rear * k.wr_dot - p.rr1 * k.fz_tractor_rear * p.rw * k.spin_rear,
         p.iz2 * k.r2_dot - k.trailer_scrub_moment,
-        k.torque_trailer - p.i_trailer * k.wt_dot - p.rr2 * k.fz_trailer * p.rwt,
+        k.torque_trailer - p.i_trailer * k.wt_dot - p.rr2 * k.fz_trailer * p.rwt * k.spin_trailer,
         p.m1 * k.ax1 + aero_drag(p.drag1, k.speed_tractor),
         p.m1 * k.ay1,
         p.m2 * k.axt + aero_drag(p.drag2, k.speed_trailer),
@@ -229,17 +232,18 @@ def right_hand_side_floats(p: RigidParams, r1_dot: float, r2_dot: float, wf_dot:
                            ax1: float, ay1: float, axt: float, ayt: float, fz_tractor_front: float,
                            fz_tractor_rear: float, fz_trailer: float, gear_ratio: float,
                            trailer_scrub_moment: float = 0.0, speed_tractor: float = 0.0,
-                           speed_trailer: float = 0.0) -> list[float]:
+                           speed_trailer: float = 0.0, spin_front: float = 1.0, spin_rear: float = 1.0,
+                           spin_trailer: float = 1.0) -> list[float]:
     """``right_hand_side`` as a list of floats, the ``KnownTerms`` fields as arguments
     (the per-cycle path: no dataclass, no array)."""
     i_rear = p.drive_axle_inertia(gear_ratio)
     rho = 0.5 * AIR_DENSITY
     return [
         p.iz1 * r1_dot,
-        torque_front - p.i_front * wf_dot - p.rr1 * fz_tractor_front * p.rw,
-        torque_rear - i_rear * wr_dot - p.rr1 * fz_tractor_rear * p.rw,
+        torque_front - p.i_front * wf_dot - p.rr1 * fz_tractor_front * p.rw * spin_front,
+        torque_rear - i_rear * wr_dot - p.rr1 * fz_tractor_rear * p.rw * spin_rear,
         p.iz2 * r2_dot - trailer_scrub_moment,
-        torque_trailer - p.i_trailer * wt_dot - p.rr2 * fz_trailer * p.rwt,
+        torque_trailer - p.i_trailer * wt_dot - p.rr2 * fz_trailer * p.rwt * spin_trailer,
         p.m1 * ax1 + rho * p.drag1 * speed_tractor * abs(speed_tractor),
         p.m1 * ay1,
         p.m2 * axt + rho * p.drag2 * speed_trailer * abs(speed_trailer),
@@ -257,13 +261,36 @@ def paper_hitch_yaw_row(delta: float, p: RigidParams) -> tuple[np.ndarray, float
     return row, p.iz1 + p.m1 * p.lh**2
 
 
+HOLD_OMEGA = 0.5  # rad/s: below about this wheel speed (0.25 m/s) a brake holds rather than slides
+
+
+def spin(omega: float) -> float:
+    """tanh(ω/ω_h): the share of a brake's torque (gain × pressure, what its lining can
+    give) and of the rolling resistance that a wheel spinning at ω rad/s feels, signed
+    against the spin.
+
+    A brake's torque is its capacity only while the lining slides over the disc; a wheel
+    that has stopped is held by whatever torque the tyre's force asks, up to that
+    capacity, and rolls no resistance. With the capacity in the wheel equations at a
+    standstill, the wheels' forces read the brake pressure (12-45 kN per group in the
+    stop of ``stop_go``) while the truth is ≈ 0, and the x-balance gate made the estimate
+    *degraded* for 0.47 s at every stop. ω_h is the simulator's own regularisation of the
+    same Coulomb friction (``sim.model``: tanh(2ω)); on a real truck it lies near the
+    lowest speed its wheel-speed sensors resolve (1-2 km/h), a figure for instrumented
+    trucks to confirm. An unknown speed (NaN) counts as spinning: the torque as before."""
+    return math.tanh(omega / HOLD_OMEGA) if math.isfinite(omega) else 1.0
+
+
 def wheel_torques(engine_torque_pct: float, gear_ratio: float, brake_front: float,
-                  brake_rear: float, brake_trailer: float, p: RigidParams) -> tuple[float, float, float]:
+                  brake_rear: float, brake_trailer: float, p: RigidParams,
+                  spins: tuple[float, float, float] = (1.0, 1.0, 1.0)) -> tuple[float, float, float]:
     """(Tf, Tr, Tt) in N m from EEC1 torque and the brake torques (already summed per
-    group, positive numbers): Tr = T_e·ig·i0·η − brakes (MODEL.md §1)."""
+    group, positive numbers): Tr = T_e·ig·i0·η − brakes (MODEL.md §1), each group's brake
+    torque times its wheels' ``spin``."""
     te = engine_torque_pct / 100.0 * p.engine_reference_torque
     drive = te * gear_ratio * p.final_drive * p.efficiency if te > 0.0 else 0.0
-    return -brake_front, drive - brake_rear, -brake_trailer
+    sf, sr, st = spins
+    return -brake_front * sf, drive - brake_rear * sr, -brake_trailer * st
 
 
 def cog_acceleration(f_x: float, f_y: float, r: float, r_dot: float, roll: float, pitch: float,

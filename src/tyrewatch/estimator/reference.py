@@ -394,16 +394,17 @@ class ReferenceEstimator:
         ax1 = self._bias_1.correct(ax1, rp.rw * xdot[1], get("brake_torque_front"), dt)
 
         gear = get("gear_ratio")
+        spins = (dyn.spin(float(x[1])), dyn.spin(float(x[2])), dyn.spin(float(x[4])))
         tf, tr, tt = dyn.wheel_torques(get("engine_torque_pct"), gear,
                                        _zero_nan(get("brake_torque_front")),
                                        _zero_nan(get("brake_torque_rear")),
-                                       _zero_nan(get("brake_torque_trailer")), rp)
+                                       _zero_nan(get("brake_torque_trailer")), rp, spins)
         loads = self._static_group_loads()
         speed = get("omega_trailer") * rp.rwt
         scrub = dyn.tridem_scrub_moment(r2, speed, self._trailer_x, loads[2], p.cornering_coefficient)
         known = dyn.KnownTerms(xdot[0], xdot[3], xdot[1], xdot[2], xdot[4], tf, tr, tt,
                                ax1, ay1, axt, ayt, loads[0], loads[1], loads[2], gear, scrub,
-                               float(x[1]) * rp.rw, float(x[4]) * rp.rwt)
+                               float(x[1]) * rp.rw, float(x[4]) * rp.rwt, *spins)
         A = dyn.system_matrix(delta, theta, rp, p.tyre_trail)
         b = dyn.right_hand_side(known, rp)
         values: dict[str, float | None] = dict.fromkeys(OUTPUT_NAMES)
