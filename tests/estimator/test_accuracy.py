@@ -81,7 +81,7 @@ def test_longitudinal_force_target(runs, name, force):
 @pytest.mark.parametrize("name", [
     pytest.param(n, marks=pytest.mark.xfail(strict=True, reason=(
         "on the B/C road 6-18 % RMS of static (straight_rough 11-18 %, the manoeuvres' worst "
-        "wheel 5.9-12.2 %): the axles' wheel-hop inertia at 10-12 Hz is not in the bellow "
+        "wheel 5.9-11.6 %): the axles' wheel-hop inertia at 10-12 Hz is not in the bellow "
         "pressure (docs/vertical.md)"))) if SCENARIOS[n].road_class else n
     for n in sorted(SCENARIOS)])
 def test_vertical_force_target(runs, name):
