@@ -9,6 +9,8 @@ the estimate in fault from 6 s into the acceleration to the end of the drive
 
 from __future__ import annotations
 
+import shutil
+import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -94,3 +96,74 @@ def test_the_trailer_is_weighed_again_after_the_stop(simulated):
     assert np.all(r.state[t > DRIVE_OFF] == State.VALID)
     matched = replay(simulated("stop_go"))
     assert matched.estimator.trailer_weighing == TRAILER_CONFIGURED
+
+
+UNLOADED = STOP + 5.0  # s: where the spliced drive's trailer loses 10.45 t of payload
+
+
+def _unloaded_at_the_stop(simulated, folder: Path) -> Path:
+    """stop_go until ``UNLOADED`` s, stop_go_part (the same drive with the part load,
+    the same frame timing) after: a trailer unloaded at once while the truck stands, which
+    the simulator, whose masses are fixed, cannot drive. The full load's config."""
+    full, part = simulated("stop_go"), simulated("stop_go_part")
+    folder.mkdir()
+
+    def stamp(line: str) -> float:  # candump -L: "(seconds) can0 ID#DATA"
+        return float(line[1:line.index(")")])
+
+    seam = stamp((full / "drive.log").read_text()) + UNLOADED
+    seam_ns = round(seam * 1e9)
+    with open(folder / "drive.log", "w") as out:
+        for src, before in ((full, True), (part, False)):
+            out.writelines(line for line in (src / "drive.log").read_text().splitlines(keepends=True)
+                           if (stamp(line) < seam) == before)
+    with open(folder / "truth.csv", "w") as out:
+        for src, before in ((full, True), (part, False)):
+            head, *rows = (src / "truth.csv").read_text().splitlines(keepends=True)
+            if before:
+                out.write(head)
+            out.writelines(r for r in rows if (int(r.split(",", 1)[0]) < seam_ns) == before)
+    shutil.copy(full / "vehicle.toml", folder / "vehicle.toml")
+    return folder
+
+
+def test_a_trailer_unloaded_at_a_stop_is_weighed_again_standing(simulated, tmp_path):
+    """Unloaded while standing (30 t → 19.55 t): no fault. The load check finds the bellows
+    off the config's at 16.1 s (their 3 s average crosses 10 %); the trailer is weighed
+    again at once, standing, adopted within 0.1 % of its mass and valid again 1.3 s after
+    the check, still standing (at most 2 s asserted: the 1 s the weighing's averages need,
+    the 0.3 s of convergence, and room for the average's crossing); valid to the end, the
+    drive-off's re-weighing keeping it. Before, the estimate was in fault from 16.1 s to
+    6.6 s after the drive-off, weighed only once moving and no longer accelerating."""
+    folder = _unloaded_at_the_stop(simulated, tmp_path / "unloaded")
+    part = tomllib.loads((simulated("stop_go_part") / "vehicle.toml").read_text())["trailer"]["mass"]
+    r = replay(folder)
+    est = r.estimator
+    t = np.arange(len(r.state)) * 0.01
+    assert not np.any(r.state == State.FAULT)
+    assert est.trailer_adoptions == 1 and est.trailer_weighing == TRAILER_ADOPTED
+    assert est.p.rigid.m2 == pytest.approx(part, rel=1e-3)
+    first = int(np.argmax(r.state == State.VALID))
+    off = t[(r.state != State.VALID) & (t > first * 0.01)]
+    assert off.size and off.min() > UNLOADED and off.max() - off.min() < 2.0 and off.max() < DRIVE_OFF, (
+        off.min(), off.max())
+    # The forces after the drive-off, against the unloaded truck's truth: the release
+    # targets (longitudinal ≤ 15 % of the peak or 1 % of the unit's weight).
+    driving = t > DRIVE_OFF + 1.0
+    weight = {"tractor": r.config["tractor"]["mass"] * 9.81, "trailer": part * 9.81}
+    for name, unit in (("fx_front", "tractor"), ("fx_rear", "tractor"), ("fx_trailer", "trailer"),
+                       ("fx_hitch", "trailer")):
+        err = r.estimate[name][driving] - r.truth[name][driving]
+        peak = np.max(np.abs(r.truth[name][driving]))
+        assert np.sqrt(np.mean(err * err)) <= max(0.15 * peak, 0.01 * weight[unit]), name
+
+
+def test_an_unloaded_trailer_is_a_fault_when_the_config_is_to_stand(simulated, tmp_path):
+    """``trailer_load = "config"`` (a truck weighed per trip): the same unloading is a fault
+    from the load check's finding (16.1 s) to the end, as before."""
+    r = replay(_unloaded_at_the_stop(simulated, tmp_path / "unloaded"), trailer_load="config")
+    t = np.arange(len(r.state)) * 0.01
+    faulted = t[r.state == State.FAULT]
+    assert faulted.size and UNLOADED < faulted.min() < UNLOADED + 2.0
+    assert np.all(r.state[t >= faulted.min()] == State.FAULT)
+    assert r.estimator.trailer_adoptions == 0

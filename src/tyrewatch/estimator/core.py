@@ -538,6 +538,8 @@ class Estimator:
         # whether the road is rough).
         self._roughness = self.vertical.filter.roughness()
         self.checks.update(t, dt, self.inputs, self._roughness)
+        if self.p.trailer_load == "adopt":
+            self._weigh_if_loaded_standing()
         # Every other input this cycle uses, read once (NaN if never seen).
         (steer, ay_s, ax_s, ay_t, ax_t, brake_f, brake_r, brake_t, gear, engine, omega_t,
          *bellows) = [sig.get(name, _NO_SIGNAL).value for name in _STEP_INPUTS]
@@ -612,10 +614,11 @@ class Estimator:
 
     def _weigh_trailer(self, t: float) -> None:
         """The trailer as the bellows weigh it (payload.py), once each group's load
-        average holds ``payload.ADOPT_AFTER`` of data from the start, or from moving off
-        after a standstill of ``payload.STANDSTILL_S``: adopted if it differs from the
-        params' and is a plausible trailer; if it is not, the load check judges as before
-        (a mismatch is a fault)."""
+        average holds ``payload.ADOPT_AFTER`` of data from the start, from moving off after
+        a standstill of ``payload.STANDSTILL_S``, or from the moment the load check finds
+        the bellows off the params' while standing: adopted if it differs from the params'
+        and is a plausible trailer; if it is not, the load check judges as before (a
+        mismatch is a fault)."""
         chk = self.checks
         speed = chk.speed
         if math.isfinite(speed):
@@ -656,6 +659,20 @@ class Estimator:
         self.checks.carry_loads(chk)
         self.trailer_adoptions += 1
         self.trailer_weighing = TRAILER_ADOPTED
+
+    def _weigh_if_loaded_standing(self) -> None:
+        """The bellows left the params' loads (the load check, this cycle) while the truck
+        stands: loaded or unloaded at a stop, which is no fault. Weighed again from now
+        (standing, the bellows carry the static loads) and on each later change, before
+        the validity sees the mismatch; after a weighing refused (a tractor not the
+        config's, say) it stays a fault."""
+        chk = self.checks
+        if (not chk.loads_ok and chk.speed < MOVING
+                and self.trailer_weighing not in (TRAILER_WEIGHING, TRAILER_REFUSED)):
+            self.trailer_weighing = TRAILER_WEIGHING
+            chk.restart_loads()
+            # Not valid from here until weighed: the masses are known to be wrong.
+            self._converged = False
 
     def _kept(self) -> int:
         """``trailer_weighing`` when a weighing keeps the params' trailer: the config's,

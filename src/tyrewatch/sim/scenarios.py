@@ -152,6 +152,11 @@ EXTRA: dict[str, Scenario] = {
     for s in (
         Scenario("stop_go", "50 km/h, braking at 2 m/s² to a standstill, 25 s standing, driving off to "
                  "20 km/h", 48.0, 50.0, 22450.0, path=_straight_path, speed_ref=_stop_and_go),
+        # The same drive with step_steer's part load: a recording spliced from the two
+        # while the truck stands is a trailer unloaded at a stop (tests/estimator/
+        # test_stop_and_go.py), which the simulator, whose masses are fixed, cannot drive.
+        Scenario("stop_go_part", "stop_go with the part load (12 t of payload)", 48.0, 50.0, 12000.0,
+                 path=_straight_path, speed_ref=_stop_and_go),
     )
 }
 SIMULATED: dict[str, Scenario] = {**SCENARIOS, **EXTRA}
