@@ -18,6 +18,7 @@ from typing import IO, Any
 import can
 import pytest
 
+from helpers.logs import splice_drives
 from helpers.notifier import RecordingNotifier
 from tyrewatch.config import load_config
 from tyrewatch.daemon.node import Daemon, Hooks
@@ -377,6 +378,29 @@ def test_garbage_inputs_are_reported_and_estimation_recovers(drive, tmp_path: Pa
     assert last["differentiator_restarts"] > 0, last
     forces = forces_of(daemon.log.paths[0])
     assert forces[max(forces)]["state"] == "valid"
+
+
+def test_a_trailer_unloaded_at_a_stop_is_weighed_again_no_fault_on_the_bus(simulated, tmp_path: Path,
+                                                                          caplog) -> None:
+    """stop_go spliced with its part-load twin 5 s into the standstill (30 t → 19.55 t,
+    tests/estimator/test_stop_and_go.py), live: the daemon says what the bellows weighed
+    while the truck stood, TFE_STATUS never says fault, DM1 never carries a DTC (a truck
+    unloading at a depot raised a fault at every stop before), and /diagnostics ends with
+    the part load."""
+    folder = splice_drives(simulated("stop_go"), simulated("stop_go_part"), tmp_path / "unloaded", 14.9)
+    frames = list(can.LogReader(str(folder / "drive.log")))
+    with caplog.at_level("INFO", logger="tyrewatch"):
+        daemon, world = run_daemon(folder, tmp_path, frames, 4700)
+    said = [r.getMessage() for r in caplog.records if "weighed by its bellows" in r.getMessage()]
+    assert len(said) == 1 and said[0].endswith("; adopted (estimator.trailer_mass in /diagnostics)"), said
+    assert abs(float(said[0].split(": ")[1].split(" kg")[0]) - 19550.0) < 30.0, said
+    status = database().group("TFE_STATUS").pgn
+    states = {STATES[m.data[0] & 0x0F] for _, m in world.sent if parse_id(m.arbitration_id).pgn == status}
+    assert "valid" in states and "fault" not in states, states
+    dm1 = [m for _, m in world.sent if parse_id(m.arbitration_id).pgn in (DM1, 0xEC00)]
+    assert dm1 and all(parse_id(m.arbitration_id).pgn == DM1 and bytes(m.data[2:6]) == bytes(4) for m in dm1)
+    last = [body for _, _, body in iter_messages(daemon.log.paths[0], ["/diagnostics"], ReadStats())][-1]
+    assert abs(last["estimator"]["trailer_mass"] - 19550.0) < 30.0, last["estimator"]
 
 
 def test_a_trailer_loaded_otherwise_is_weighed_said_and_replayed_alike(drive, tmp_path: Path, caplog) -> None:

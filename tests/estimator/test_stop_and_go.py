@@ -9,13 +9,13 @@ the estimate in fault from 6 s into the acceleration to the end of the drive
 
 from __future__ import annotations
 
-import shutil
 import tomllib
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from helpers.logs import splice_drives
 from tyrewatch.estimator import payload
 from tyrewatch.estimator.core import TRAILER_ADOPTED, TRAILER_CONFIGURED, State
 from tyrewatch.evaluate import replay
@@ -102,29 +102,9 @@ UNLOADED = STOP + 5.0  # s: where the spliced drive's trailer loses 10.45 t of p
 
 
 def _unloaded_at_the_stop(simulated, folder: Path) -> Path:
-    """stop_go until ``UNLOADED`` s, stop_go_part (the same drive with the part load,
-    the same frame timing) after: a trailer unloaded at once while the truck stands, which
-    the simulator, whose masses are fixed, cannot drive. The full load's config."""
-    full, part = simulated("stop_go"), simulated("stop_go_part")
-    folder.mkdir()
-
-    def stamp(line: str) -> float:  # candump -L: "(seconds) can0 ID#DATA"
-        return float(line[1:line.index(")")])
-
-    seam = stamp((full / "drive.log").read_text()) + UNLOADED
-    seam_ns = round(seam * 1e9)
-    with open(folder / "drive.log", "w") as out:
-        for src, before in ((full, True), (part, False)):
-            out.writelines(line for line in (src / "drive.log").read_text().splitlines(keepends=True)
-                           if (stamp(line) < seam) == before)
-    with open(folder / "truth.csv", "w") as out:
-        for src, before in ((full, True), (part, False)):
-            head, *rows = (src / "truth.csv").read_text().splitlines(keepends=True)
-            if before:
-                out.write(head)
-            out.writelines(r for r in rows if (int(r.split(",", 1)[0]) < seam_ns) == before)
-    shutil.copy(full / "vehicle.toml", folder / "vehicle.toml")
-    return folder
+    """stop_go until ``UNLOADED`` s, stop_go_part (the same drive with the part load) after:
+    a trailer unloaded at once while the truck stands. The full load's config."""
+    return splice_drives(simulated("stop_go"), simulated("stop_go_part"), folder, UNLOADED)
 
 
 def test_a_trailer_unloaded_at_a_stop_is_weighed_again_standing(simulated, tmp_path):
