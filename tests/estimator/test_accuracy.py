@@ -35,7 +35,7 @@ UNIT = {"fx_front": "tractor", "fx_rear": "tractor", "fx_trailer": "trailer", "f
 # (The hitch's longitudinal force missed on three of the rough road's drives, 2.0-3.6 kN
 # RMS, while it came from the trailer's x balance alone, whose accelerometer the bodies'
 # pitch and bounce shake, times 20-30 t; from the blend of both units' x balances with
-# the drag in them it is 1.2-1.4 kN there: ``test_hitch_x_row_beats_the_trailer_x_balance``.)
+# the drag in them it is 1.0-1.4 kN there: ``test_hitch_x_row_beats_the_trailer_x_balance``.)
 KNOWN = {
     ("straight_rough", "fy_rear"): "RMS 925 N vs 785 N (1 % of the tractor's weight)",
     ("sine_sweep_rough", "fy_hitch"): "RMS 10.8 % of the peak vs 10 %",
@@ -119,8 +119,9 @@ def test_hitch_x_row_beats_the_trailer_x_balance(runs, simulated, tmp_path, name
 
 def test_valid_after_convergence_on_another_rough_road(simulated):
     """The sweep on another seed's B/C road (the accelerometers shaken harder): the
-    tractor's x balance gate held its 10 % limit for 0.1 s twice, fault-free, before it
-    took the rough road into account (core.Estimator._plausible)."""
+    x balance gate (the tractor's then, the train's since 2026-12-25) held its 10 % limit
+    for 0.1 s twice, fault-free, before it took the rough road into account
+    (core.Estimator._plausible)."""
     r = replay(simulated("sine_sweep_rough", "--seed", "1"))
     first_valid = int(np.argmax(r.state == 2))
     assert first_valid * 0.01 < 0.5

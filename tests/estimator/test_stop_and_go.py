@@ -109,12 +109,12 @@ def _unloaded_at_the_stop(simulated, folder: Path) -> Path:
 
 def test_a_trailer_unloaded_at_a_stop_is_weighed_again_standing(simulated, tmp_path):
     """Unloaded while standing (30 t → 19.55 t): no fault. The load check finds the bellows
-    off the config's at 16.1 s (their 3 s average crosses 10 %); the trailer is weighed
+    off the config's 1.1 s after the splice (their 3 s average crosses 10 %); the trailer is weighed
     again at once, standing, adopted within 0.1 % of its mass and valid again 1.3 s after
     the check, still standing (at most 2 s asserted: the 1 s the weighing's averages need,
     the 0.3 s of convergence, and room for the average's crossing); valid to the end, the
-    drive-off's re-weighing keeping it. Before, the estimate was in fault from 16.1 s to
-    6.6 s after the drive-off, weighed only once moving and no longer accelerating."""
+    drive-off's re-weighing keeping it. Before, the estimate was in fault from that finding
+    to 6.6 s after the drive-off, weighed only once moving and no longer accelerating."""
     folder = _unloaded_at_the_stop(simulated, tmp_path / "unloaded")
     part = tomllib.loads((simulated("stop_go_part") / "vehicle.toml").read_text())["trailer"]["mass"]
     r = replay(folder)
@@ -140,7 +140,7 @@ def test_a_trailer_unloaded_at_a_stop_is_weighed_again_standing(simulated, tmp_p
 
 def test_an_unloaded_trailer_is_a_fault_when_the_config_is_to_stand(simulated, tmp_path):
     """``trailer_load = "config"`` (a truck weighed per trip): the same unloading is a fault
-    from the load check's finding (16.1 s) to the end, as before."""
+    from the load check's finding (1.1 s after the splice) to the end, as before."""
     r = replay(_unloaded_at_the_stop(simulated, tmp_path / "unloaded"), trailer_load="config")
     t = np.arange(len(r.state)) * 0.01
     faulted = t[r.state == State.FAULT]
