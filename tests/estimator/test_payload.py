@@ -246,11 +246,37 @@ def test_on_the_rough_road_the_adoption_keeps_the_load_averages(simulated, tmp_p
     config.write_text(head + tail)
     r = replay(folder, config=config)
     assert r.estimator.trailer_adoptions == 1
-    # On the rough road the weighing reads heavy (+1.5 to +5.5 %, docs/model.md § 4).
-    assert 1.0 <= r.estimator.p.rigid.m2 / 19550.0 <= 1.06
+    # On the rough road the weighing is within ±1.5 % since the dampers' jacking is taken
+    # off (test_on_the_rough_road_the_bellows_weigh_the_trailer_right below).
+    assert r.estimator.p.rigid.m2 / 19550.0 == pytest.approx(1.0, abs=0.015)
     assert not np.any(r.state == State.FAULT)
     first = int(np.argmax(r.state == State.VALID))
     assert np.all(r.state[first:] == State.VALID)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["straight_rough", "sine_sweep_rough"])
+def test_on_the_rough_road_the_bellows_weigh_the_trailer_right(simulated, monkeypatch, name):
+    """With the right config on the B/C road: the weighing after 1 s within 1.5 % of the
+    trailer's mass (measured −1.24 % and +0.18 %), and the load averages at the drive's
+    end within 1 % (+0.74 %, +0.26 %). The asymmetric dampers' mean pull (−1.1 to
+    −2.3 kN an axle in the simulator's truth) is taken off the bellows' loads
+    (plausibility, the jacking); before, the same weighings read +2.6 % and +3.2 % heavy,
+    and on the five rough drives +2.6 to +5.0 %."""
+    weighed = []
+    weigh = payload.weigh
+
+    def recorded(*args):
+        weighed.append(weigh(*args))
+        return weighed[-1]
+
+    monkeypatch.setattr(payload, "weigh", recorded)
+    r = replay(simulated(name))
+    truth = r.config["trailer"]["mass"]
+    assert len(weighed) == 1 and weighed[0].mass / truth == pytest.approx(1.0, abs=0.015), weighed
+    assert r.estimator.trailer_adoptions == 0
+    end = weigh(*r.estimator.checks.measured_loads(), r.estimator.p.rigid)
+    assert end.mass / truth == pytest.approx(1.0, abs=0.01), end
 
 
 @pytest.mark.slow

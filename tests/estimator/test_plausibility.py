@@ -312,6 +312,36 @@ def test_the_road_stays_rough_for_a_moment_after_the_bellows_calm():
     assert not truck.checks.rough_road
 
 
+@pytest.mark.parametrize("rough", [True, False], ids=["rough", "smooth"])
+def test_the_dampers_jacking_is_taken_off_the_bellows_loads_on_a_rough_road(rough):
+    """Every bellow swinging ±30 kPa about its static pressure in a 5 Hz triangle (a
+    stroke speed the same all the way, |ṗ| = 4·30/0.2 = 600 kPa/s), sampled on its corners:
+    the pressures' mean is the static one, yet asymmetric dampers pull the body down by
+    ½(c_bump − c_rebound)·|v| a side, v = A·ṗ/k, which the air springs carry on top. On a
+    rough road each group's load is corrected by that mean force, to the newton here
+    (0.05 % of the load allowed: the bellows' few-LSB dither); on a smooth road, where the
+    mean |ṗ| is the sensor's noise (0.3 % of the trailer's weight in the simulator), not."""
+    truck = Truck()
+    truck.roughness = ROUGH if rough else [1.5e3] * 5
+    amplitude, period = 30.0, 0.2  # kPa, s
+    for _ in range(800):
+        phase = ((truck.t + DT - 100.0) / period) % 1.0
+        tri = 4.0 * phase - 1.0 if phase < 0.5 else 3.0 - 4.0 * phase  # −1 … 1
+        for i, p in enumerate(truck.bellow):
+            truck.faults[f"bellow_{i}"] = p + amplitude * tri
+        truck.cycle()
+    rate = 4.0 * amplitude / period  # kPa/s
+    groups = ([a for a in truck.p.axles if a.name == "front"], [a for a in truck.p.axles if a.name == "rear"],
+              [a for a in truck.p.axles if a.unit == 1])
+    for ratio, axles, static in zip(truck.checks.load_ratio, groups, truck.loads, strict=True):
+        # Both sides: ½(c_bump − c_rebound)·v, v = A·ṗ/k.
+        jacking = sum((a.damper_bump - a.damper_rebound) * a.bellow_area * 1000.0 * rate / a.spring_rate
+                      for a in axles)
+        expected = 1.0 + (jacking / static if rough else 0.0)
+        assert ratio == pytest.approx(expected, abs=5e-4), (ratio, expected, jacking)
+        assert jacking < -0.004 * static  # the swing is large enough to tell the two apart
+
+
 BETWEEN = 0.5 * (SIBLING_LIMIT + SIBLING_LIMIT_ROUGH)
 
 

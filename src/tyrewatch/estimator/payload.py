@@ -46,8 +46,9 @@ from tyrewatch.estimator.dynamics import G
 #: (``ADOPT_MASS_SHARE_ROUGH`` while ``Plausibility.rough_road``) or its CoG further than
 #: ``ADOPT_COG_SHARE`` of L (the king pin to the axle group). Fault-free with the right
 #: config, from 1 to 2 s of bellow data: the mass within 0.02 % on the smooth roads and
-#: +1.5 to +5.5 % on the B/C road (both road seeds; the dampers' jacking lifts the
-#: bellows' mean there, docs/vertical.md), the CoG within 0.045 m (0.6 % of L).
+#: −1.2 to +1.3 % on the B/C road (with the dampers' jacking taken off the bellows' loads
+#: there, plausibility; +1.5 to +5.5 % without), the CoG within 0.045 m (0.6 % of L). The
+#: rough road's threshold is the one set while the weighing read heavy there.
 ADOPT_MASS_SHARE = 0.05
 ADOPT_MASS_SHARE_ROUGH = 0.08
 ADOPT_COG_SHARE = 0.02

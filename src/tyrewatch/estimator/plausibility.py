@@ -251,6 +251,19 @@ class Plausibility:
             (tuple((f"bellow_{2 * i}", f"bellow_{2 * i + 1}", axles[i].bellow_area * 1000.0) for i in idx),
              sum(axles[i].mass for i in idx) * G, static)
             for idx, static in zip(groups, static_loads, strict=True) if idx and static > 0)
+        # The dampers' jacking (docs/model.md § 4): asymmetric dampers (rebound stiffer than
+        # bump) pull the body down on average, E[F_d] = ½(c_bump − c_rebound)·E|v| a side,
+        # which the air springs then carry on top of the load: on the B/C road the bellows
+        # weighed the trailer 2.6-5.0 % heavy. The stroke speed is the spring force's rate
+        # over the spring rate, v = Ḟs/k, so each bellow's mean |Ḟs| gives it. Per group:
+        # (left, right, ½(c_bump − c_rebound)/k) of each axle that has the damper keys.
+        gains = [_jacking_gain(a) for a in axles]
+        self._jack_terms = tuple(
+            tuple((2 * i, 2 * i + 1, gains[i]) for i in idx if gains[i] != 0.0)
+            for idx, static in zip(groups, static_loads, strict=True) if idx and static > 0)
+        self._bellow_area = tuple(a.bellow_area * 1000.0 for a in axles for _ in (0, 1))
+        # Per bellow: [last value (kPa), its time, mean |Ḟs| (N/s), samples in the mean].
+        self._force_rate = [[_NAN, -math.inf, 0.0, 0] for _ in range(2 * len(axles))]
         self.load_ratio = [_NAN] * len(self._load_terms)
         self._load_n = [0] * len(self._load_terms)
         self.load_seconds = [0.0] * len(self._load_terms)  # of bellow data in each average
@@ -730,6 +743,12 @@ class Plausibility:
         names) found erratic, whose axles are not judged until they are trusted again."""
         if math.isfinite(ax) and abs(ax) > LOAD_AX:
             return  # braking or accelerating moves load between the axles
+        if any(self._jack_terms):
+            self._track_force_rates(signals)
+        rates = self._force_rate
+        # Only a truck that drives over a rough road jacks: standing, the bellows' rate is
+        # their noise, and a road that is rough by a jump of the bellows (loading) no road.
+        jacking = self.rough_road and self._speed_now >= MOVING
         ratio, counts = self.load_ratio, self._load_n
         for i, (terms, own, static) in enumerate(self._load_terms):
             f = own
@@ -738,6 +757,9 @@ class Plausibility:
                     f = _NAN
                     break
                 f += (_fresh(signals, left, t) + _fresh(signals, right, t)) * area
+            if jacking:
+                for kl, kr, gain in self._jack_terms[i]:
+                    f += gain * (rates[kl][2] + rates[kr][2])
             if not math.isfinite(f):
                 # Not judged (its bellows in doubt or missing): start again when back.
                 if left in doubtful or right in doubtful:
@@ -752,6 +774,21 @@ class Plausibility:
             ratio[i] = x if not math.isfinite(ratio[i]) else ratio[i] + a * (x - ratio[i])
             if self.load_seconds[i] >= LOAD_WARMUP:
                 self.loads_judged = True
+
+    def _track_force_rates(self, signals: Mapping[str, Signal]) -> None:
+        """Each bellow's mean |Ḟs| (N/s) over the samples the load averages use: the
+        difference of consecutive samples (at most 0.1 s apart) over their spacing,
+        averaged as the loads are (a plain mean at first, then over ``LOAD_TAU``)."""
+        for k, rec in enumerate(self._force_rate):
+            s = signals.get(f"bellow_{k}")
+            if s is None or s.time <= rec[1]:
+                continue
+            gap = s.time - rec[1]
+            if gap <= 0.1 and math.isfinite(s.value) and math.isfinite(rec[0]):
+                rate = abs(s.value - rec[0]) * self._bellow_area[k] / gap
+                rec[3] += 1
+                rec[2] += max(1.0 / rec[3], gap / (LOAD_TAU + gap)) * (rate - rec[2])
+            rec[0], rec[1] = s.value, s.time
 
     @property
     def speed(self) -> float:
@@ -781,6 +818,8 @@ class Plausibility:
         self.load_ratio = [r * s_old / s_new for r, s_old, s_new
                            in zip(other.load_ratio, other._static_loads, self._static_loads, strict=True)]
         self._load_n, self.load_seconds = list(other._load_n), list(other.load_seconds)
+        if len(other._force_rate) == len(self._force_rate):
+            self._force_rate = [list(r) for r in other._force_rate]
         self.loads_judged = other.loads_judged
         self.loads_ok = self._loads_consistent()
 
@@ -789,6 +828,8 @@ class Plausibility:
         standstill, where it may have been loaded)."""
         n = len(self._load_terms)
         self.load_ratio, self._load_n, self.load_seconds = [_NAN] * n, [0] * n, [0.0] * n
+        for rec in self._force_rate:
+            rec[2], rec[3] = 0.0, 0
         self.loads_ok = True
 
     def _loads_consistent(self) -> bool:
@@ -805,6 +846,18 @@ _WHEEL_INDEX = {w: i for i, w in enumerate(WHEELS)}
 _BELLOW_NAMES = {ident: f"bellow_{k}" for k, ident in enumerate(BELLOWS)}
 _NAN4 = [_NAN] * 4
 _NO_NAMES: frozenset[str] = frozenset()
+
+
+def _jacking_gain(axle: Any) -> float:
+    """½(c_bump − c_rebound)/k (s) of an axle whose config gives its spring rate and
+    dampers (the optional [[axle]] keys): its mean damper force a side per N/s of mean
+    |Ḟs|; 0 without them."""
+    rate = getattr(axle, "spring_rate", None)
+    bump = getattr(axle, "damper_bump", None)
+    rebound = getattr(axle, "damper_rebound", None)
+    if not rate or bump is None or rebound is None:
+        return 0.0
+    return 0.5 * (float(bump) - float(rebound)) / float(rate)
 
 
 def _fresh(signals: Mapping[str, Signal], name: str, t: float) -> float:
