@@ -746,8 +746,8 @@ class Plausibility:
         if any(self._jack_terms):
             self._track_force_rates(signals)
         rates = self._force_rate
-        # Only a truck that drives over a rough road jacks: standing, the bellows' rate is
-        # their noise, and a road that is rough by a jump of the bellows (loading) no road.
+        # Only a truck driving over a rough road jacks: standing, the bellows' rate is their
+        # noise, and a road that looks rough because the bellows jumped (loading) is none.
         jacking = self.rough_road and self._speed_now >= MOVING
         ratio, counts = self.load_ratio, self._load_n
         for i, (terms, own, static) in enumerate(self._load_terms):
