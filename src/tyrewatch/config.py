@@ -113,7 +113,7 @@ AXLE_DAMPER_KEYS = tuple(AXLE_DAMPER_LIMITS)
 # the unit's share of the aerodynamic drag, Cd·A. Absent, 0: no drag, which the hitch
 # force then carries (≈ 1 kN at 80 km/h behind a box trailer).
 DRAG_AREA = (0.0, 15.0)  # m²; 0 allowed
-UNIT_OPTIONAL = ("drag_area",)
+UNIT_OPTIONAL: dict[str, tuple[float, float]] = {"drag_area": DRAG_AREA}  # key: limits; absent = 0
 WHEELBASE = (2.5, 7.0)  # m, tractor cog_to_front_axle + cog_to_rear_axle
 KINGPIN_TO_AXLE_GROUP = (3.0, 14.0)  # m, trailer hitch_to_cog + cog_to_axle_group
 HITCH_BEHIND_REAR_AXLE = 1.5  # m, the fifth wheel at most this far behind the rear axle
@@ -577,7 +577,7 @@ _UNITS = {
     "wheel_inertia": "kg m²", "engine_reference_torque": "N m", "brake_gain": "N m/kPa",
     "bellow_area": "m²", "steering_ratio": "", "final_drive_ratio": "", "driveline_efficiency": "",
     "rolling_resistance": "",
-    "spring_rate": "N/m", "damper_bump": "N s/m", "damper_rebound": "N s/m",
+    "spring_rate": "N/m", "damper_bump": "N s/m", "damper_rebound": "N s/m", "drag_area": "m²",
 }
 # Coefficients that may be exactly zero (a lossless tyre is an idealisation, not an error).
 _ZERO_ALLOWED = {"rolling_resistance"}
@@ -685,7 +685,7 @@ def _read_unit(problems: list[Problem], name: str, raw: Any,
         if key == "sensor_position":
             t.vector3(key)
         elif key in UNIT_OPTIONAL:
-            t.number(key, DRAG_AREA, "m²", required=False, default=0.0, zero_ok=True)
+            t.number(key, UNIT_OPTIONAL[key], _UNITS[key], required=False, default=0.0, zero_ok=True)
         else:
             _read_limited(t, limits, key)
     t.unknown_keys()

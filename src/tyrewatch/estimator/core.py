@@ -227,7 +227,6 @@ class Estimator:
         rp = p.rigid
         self.scale = row_scale(rp)
         self.square = dyn.SquareSystem(rp, p.tyre_trail, p.hitch_x_weight)
-        self.hitch_weight = self.square.w
         scale_sq = [float(self.scale[k]) for k in dyn.SQUARE_ROWS]
         if p.method == "super_twisting":
             self.observer: Any = SquareSuperTwistingObserver(scale_sq, p.observer_k1, p.observer_k3)
@@ -764,7 +763,7 @@ class Estimator:
         method = self.p.method
         if method in ("super_twisting", "smo"):
             obs = self.observer
-            forces = obs.update(self.square, dyn.square_rhs(b, self.hitch_weight), dt)
+            forces = obs.update(self.square, dyn.square_rhs(b, self.square.w), dt)
             if self._observer_wound_up(obs):
                 # Started again as at power-up (from zero: the cold start the validity
                 # gates are made for), and not converged until it has caught up.

@@ -129,12 +129,14 @@ def aero_drag(drag_area: float, speed: float) -> float:
     return 0.5 * AIR_DENSITY * drag_area * speed * abs(speed)
 
 
-def hitch_x_weight(p: RigidParams) -> float:
+def hitch_x_weight(p: RigidParams, w: float | None = None) -> float:
     """w of the hitch's x row, the share of the trailer's x balance (``SQUARE_ROWS``):
-    M1²/(M1² + M2²), the inverse-variance weight of the two units' x balances when their
-    accelerometers' errors (the same m/s² on each: noise, pitch on a rough road) dominate,
-    since each is multiplied by its unit's mass. 0.07 for the loaded trailer's 30 t behind
-    8 t, 0.14 for the part load's 19.6 t."""
+    ``w`` when the config sets it, else M1²/(M1² + M2²), the inverse-variance weight of the
+    two units' x balances when their accelerometers' errors (the same m/s² on each: noise,
+    pitch on a rough road) dominate, since each is multiplied by its unit's mass. 0.07 for
+    the loaded trailer's 30 t behind 8 t, 0.14 for the part load's 19.6 t."""
+    if w is not None:
+        return float(w)
     return p.m1 * p.m1 / (p.m1 * p.m1 + p.m2 * p.m2)
 
 
@@ -155,7 +157,7 @@ def square_rows(rows: np.ndarray, w: float) -> np.ndarray:
 def square_rhs(b: Sequence[float], w: float) -> list[float]:
     """``square_rows`` of b as floats (the per-cycle path)."""
     out = [b[k] for k in SQUARE_ROWS]
-    out[HITCH_X] = w * b[X_TRAILER] - (1.0 - w) * b[X_TRACTOR]
+    out[HITCH_X] = hitch_x_row(b, w)
     return out
 
 
@@ -365,7 +367,7 @@ class SquareSystem:
     def __init__(self, p: RigidParams, trail: float = 0.0, w: float | None = None):
         self.lf, self.lh, self.lft, self.rw, self.rwt = p.lf, p.lh, p.lft, p.rw, p.rwt
         self.trail = trail
-        self.w = hitch_x_weight(p) if w is None else float(w)
+        self.w = hitch_x_weight(p, w)
         self.v = 1.0 - self.w  # the tractor's x balance's share
         self.lr_t = p.lr + trail  # rear tyres' lever arm with the aligning moment
         self.lrt_t = p.lrt + trail

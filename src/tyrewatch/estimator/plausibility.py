@@ -261,6 +261,8 @@ class Plausibility:
         self._jack_terms = tuple(
             tuple((2 * i, 2 * i + 1, gains[i]) for i in idx if gains[i] != 0.0)
             for idx, static in zip(groups, static_loads, strict=True) if idx and static > 0)
+        self._jacks = any(self._jack_terms)
+        self._bellow_names = tuple(f"bellow_{k}" for k in range(2 * len(axles)))
         self._bellow_area = tuple(a.bellow_area * 1000.0 for a in axles for _ in (0, 1))
         # Per bellow: [last value (kPa), its time, mean |Ḟs| (N/s), samples in the mean].
         self._force_rate = [[_NAN, -math.inf, 0.0, 0] for _ in range(2 * len(axles))]
@@ -743,7 +745,7 @@ class Plausibility:
         names) found erratic, whose axles are not judged until they are trusted again."""
         if math.isfinite(ax) and abs(ax) > LOAD_AX:
             return  # braking or accelerating moves load between the axles
-        if any(self._jack_terms):
+        if self._jacks:
             self._track_force_rates(signals)
         rates = self._force_rate
         # Only a truck driving over a rough road jacks: standing, the bellows' rate is their
@@ -779,13 +781,13 @@ class Plausibility:
         """Each bellow's mean |Ḟs| (N/s) over the samples the load averages use: the
         difference of consecutive samples (at most 0.1 s apart) over their spacing,
         averaged as the loads are (a plain mean at first, then over ``LOAD_TAU``)."""
-        for k, rec in enumerate(self._force_rate):
-            s = signals.get(f"bellow_{k}")
+        for name, rec, area in zip(self._bellow_names, self._force_rate, self._bellow_area, strict=True):
+            s = signals.get(name)
             if s is None or s.time <= rec[1]:
                 continue
             gap = s.time - rec[1]
             if gap <= 0.1 and math.isfinite(s.value) and math.isfinite(rec[0]):
-                rate = abs(s.value - rec[0]) * self._bellow_area[k] / gap
+                rate = abs(s.value - rec[0]) * area / gap
                 rec[3] += 1
                 rec[2] += max(1.0 / rec[3], gap / (LOAD_TAU + gap)) * (rate - rec[2])
             rec[0], rec[1] = s.value, s.time

@@ -295,7 +295,7 @@ class ReferenceEstimator:
         self.diff = differentiator(5)
         self._last_used = np.full(5, -math.inf)
         self.scale = row_scale(rp)
-        self.hitch_weight = dyn.hitch_x_weight(rp) if p.hitch_x_weight is None else p.hitch_x_weight
+        self.hitch_weight = dyn.hitch_x_weight(rp, p.hitch_x_weight)
         if p.method == "super_twisting":
             self.observer: Any = SuperTwistingObserver()
         elif p.method == "smo":
