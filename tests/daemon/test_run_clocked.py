@@ -18,7 +18,6 @@ from typing import IO, Any
 import can
 import pytest
 
-from helpers.logs import splice_drives
 from helpers.notifier import RecordingNotifier
 from tyrewatch.config import load_config
 from tyrewatch.daemon.node import Daemon, Hooks
@@ -27,6 +26,7 @@ from tyrewatch.j1939.codec import STATES, database, parse_id
 from tyrewatch.mcaplog import EstimateLog, ReadStats, iter_frames, iter_messages
 from tyrewatch.names import OUTPUT_NAMES
 from tyrewatch.pipeline import Pipeline, replay_frames
+from tyrewatch.sim.splice import splice_drives
 
 WALL0 = 1_797_000_000_000_000_000  # ns; the wall clock of the simulated run at its start
 MONO0 = 5_000_000_000

@@ -259,8 +259,9 @@ def test_on_the_rough_road_the_adoption_keeps_the_load_averages(simulated, tmp_p
 def test_on_the_rough_road_the_bellows_weigh_the_trailer_right(simulated, monkeypatch, name):
     """With the right config on the B/C road: the weighing after 1 s within 1.5 % of the
     trailer's mass (measured −1.24 % and +0.18 %), and the load averages at the drive's
-    end within 1 % (+0.74 %, +0.26 %). The asymmetric dampers' mean pull (−1.1 to
-    −2.3 kN an axle in the simulator's truth) is taken off the bellows' loads
+    end within 1 % (+0.74 %, +0.26 %); `python bench/hitch_and_loads.py` prints them. The
+    asymmetric dampers' mean pull (−0.9 to −1.8 kN an axle in the simulator's truth) is
+    taken off the bellows' loads
     (plausibility, the jacking); before, the same weighings read +2.6 % and +3.2 % heavy,
     and on the five rough drives +2.6 to +5.0 %."""
     weighed = []

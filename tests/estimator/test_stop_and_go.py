@@ -15,10 +15,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from helpers.logs import splice_drives
 from tyrewatch.estimator import payload
 from tyrewatch.estimator.core import TRAILER_ADOPTED, TRAILER_CONFIGURED, State
 from tyrewatch.evaluate import replay
+from tyrewatch.sim.splice import splice_drives
 
 pytestmark = pytest.mark.slow
 
