@@ -294,7 +294,11 @@ def test_a_stuck_hitch_angle_sensor_is_replaced_by_the_yaw_rates(campaign):
 
 @pytest.mark.parametrize(("name", "dtc"), [("bellow RL stuck", "1727/2"), ("bellow RL n/a", "1727/9"),
                                            ("trailer bellow stuck", "520480/2"),
-                                           ("trailer bellow bias +100", "520480/2")])
+                                           ("trailer bellow bias +100", "520480/2"),
+                                           # the bellows' noise check (it was valid while
+                                           # wrong for 1.5 s: docs/reliability.md, item 4)
+                                           ("bellow RL noise ×10", "1727/2"),
+                                           ("trailer bellow noise ×10", "520480/2")])
 def test_a_wrong_bellow_blanks_its_units_wheel_loads_only(campaign, name, dtc):
     r = _case(campaign, name, diag=name == "bellow RL stuck")
     assert any(d.startswith(dtc) for d in r.new_dtcs), r.new_dtcs

@@ -9,6 +9,7 @@ working is named by its own test.
 from __future__ import annotations
 
 import math
+import random
 import tomllib
 from pathlib import Path
 
@@ -17,6 +18,8 @@ import pytest
 from tyrewatch.estimator.core import Estimator, EstimatorParams
 from tyrewatch.estimator.inputs import KMH, InputState, Signal
 from tyrewatch.estimator.plausibility import (
+    BELLOW_NOISE_LIMIT,
+    BELLOW_NOISE_LIMIT_ROUGH,
     LOAD_TOLERANCE,
     MANOEUVRE_A,
     ROUGH_HOLD_S,
@@ -60,6 +63,7 @@ class Truck:
         self.wheels_lost = False  # the 20 ms groups' frames do not arrive
         self.roughness: list[float] = [1.5e3] * 5  # the bellow filter's per axle, Pa: a smooth road
         self.ay_trailer = 0.0  # m/s², the trailer's lateral accelerometer (beside the yaw rate's)
+        self.asc4_every = 2  # cycles between ASC4 frames: 20 ms as in the bundled drives
         tracks = {a.name: a.track for a in self.p.axles}
         self.tracks = tracks
         # Static bellow pressures that carry the configured loads exactly (kPa).
@@ -116,7 +120,11 @@ class Truck:
                 self._put("speed_front", (hrw[0] + hrw[1]) / 2 * KMH)
                 self._put("omega_trailer", sum(trl) / 4 * KMH / self.p.rigid.rwt)
                 for i, p in enumerate(self.bellow):
+                    if i < 4 and self.k % self.asc4_every:
+                        continue
                     self._put(f"bellow_{i}", f.get(f"bellow_{i}", p + 10 * self._dither(30 + i)))
+                for g in ("TRLR_SUSP1", "TRLR_SUSP2", *(("ASC4",) if self.k % self.asc4_every == 0 else ())):
+                    self.inputs.group_time[g] = self.t  # as InputMap keeps it
             self.checks.update(self.t, DT, self.inputs, self.roughness)
 
     def _theta(self) -> float:
@@ -239,6 +247,113 @@ def test_a_trailer_bellow_that_leaves_its_siblings_is_found():
     truck.cycle(300)
     assert truck.erratic == {("TRLR_SUSP1", "Axle2LeftBellowPressure")}
     assert truck.checks.suspect_bits == 1 << BIT["TRLR_SUSP1"]
+
+
+def _noisy_bellows(truck: Truck, sd: dict[int, float], seconds: float, seed: int = 1) -> float | None:
+    """Bellow k with white noise of ``sd[k]`` kPa on its pressure, for ``seconds``; the
+    seconds until the first bellow finding (None: none)."""
+    rng = random.Random(seed)
+    start, first = truck.t, None
+    for _ in range(round(seconds / DT)):
+        for k, x in sd.items():
+            truck.faults[f"bellow_{k}"] = truck.bellow[k] + rng.gauss(0.0, x)
+        truck.cycle()
+        if first is None and any(f[0] in BELLOW_GROUPS for f in truck.erratic):
+            first = truck.t - start
+    for k in sd:
+        del truck.faults[f"bellow_{k}"]
+    return first
+
+
+BELLOW_GROUPS = ("ASC4", "TRLR_SUSP1", "TRLR_SUSP2")
+SENSOR_KPA = 1.5  # the simulated transducers' noise σ
+TEN_TIMES = SENSOR_KPA * 10.0
+
+
+@pytest.mark.parametrize(("k", "ident", "bit"), [
+    (4, ("TRLR_SUSP1", "Axle1LeftBellowPressure"), "TRLR_SUSP1"),
+    (2, ("ASC4", "BellowPressRearAxleLeft"), "ASC4"),
+    (9, ("TRLR_SUSP2", "Axle3RightBellowPressure"), "TRLR_SUSP1"),  # TRLR_SUSP2 shares its bit
+])
+def test_a_bellow_at_ten_times_its_noise_is_found(k, ident, bit):
+    """The fault campaign's "trailer bellow noise ×10" was valid while wrong for 1.5 s on
+    the lane change: the sibling and load checks low-pass the noise away, the wheel loads
+    do not. Its 2nd difference's RMS (√6 × 15 kPa, clipped at 2× the limit) passes
+    BELLOW_NOISE_LIMIT in ≈ 14 samples."""
+    truck = Truck()
+    truck.cycle(100)
+    others = {j: SENSOR_KPA for j in range(10) if j != k}
+    first = _noisy_bellows(truck, {**others, k: TEN_TIMES}, 1.0)
+    assert first is not None and first <= 0.4, first
+    assert truck.erratic == {ident}
+    assert truck.checks.suspect_bits == 1 << BIT[bit]
+    # Held for HOLD_S once the sensor is back to its noise, then cleared.
+    _noisy_bellows(truck, {j: SENSOR_KPA for j in range(10)}, 2.5, seed=2)
+    assert truck.erratic == frozenset()
+
+
+def test_a_bellow_at_its_own_noise_or_three_times_it_is_no_finding():
+    truck = Truck()
+    truck.cycle(100)
+    assert _noisy_bellows(truck, {j: SENSOR_KPA for j in range(10)}, 3.0) is None
+    # 3× (11 kPa of 2nd difference against the 15 kPa limit) costs the wheel loads less
+    # than the campaign's ×10 and is left alone.
+    assert _noisy_bellows(truck, {**{j: SENSOR_KPA for j in range(10)}, 4: 3 * SENSOR_KPA}, 3.0) is None
+
+
+def test_a_road_turning_rough_is_not_ten_noisy_bellows():
+    """Entering a rough road every bellow's 2nd difference rises together, before the
+    bellow filter's roughness calls the road rough: each bellow is then above
+    BELLOW_NOISE_LIMIT, but none above BELLOW_NOISE_RATIO × the median bellow's."""
+    truck = Truck()
+    truck.cycle(100)
+    road = 3 * BELLOW_NOISE_LIMIT / math.sqrt(6)  # white noise whose 2nd difference is 3× the limit
+    assert _noisy_bellows(truck, {j: road for j in range(10)}, 2.0) is None
+    assert not truck.checks.rough_road  # judged by the (unchanged) roughness alone
+    # Back to a smooth road, one bellow among quiet ones is found again.
+    truck.cycle(100)
+    assert _noisy_bellows(truck, {**{j: SENSOR_KPA for j in range(10)}, 6: TEN_TIMES}, 1.0) is not None
+    assert truck.erratic == {("TRLR_SUSP1", "Axle2LeftBellowPressure")}
+
+
+def test_on_a_rough_road_a_bellow_is_judged_against_the_rough_limit():
+    """On the B/C road the axles' hop puts 14-36 kPa into the 2nd difference fault-free:
+    a bellow as noisy as the hop (one axle can be twice as rough as the median) is no
+    finding there, one far noisier is."""
+    hop = 40.0 / math.sqrt(6)  # 40 kPa of 2nd difference
+    rough = Truck()
+    rough.roughness = ROUGH
+    rough.cycle(100)
+    assert _noisy_bellows(rough, {**{j: hop / 2 for j in range(10)}, 4: hop}, 2.0) is None
+    assert rough.checks.rough_road
+    assert BELLOW_NOISE_LIMIT < 40.0 < BELLOW_NOISE_LIMIT_ROUGH
+    loud = 2 * BELLOW_NOISE_LIMIT_ROUGH / math.sqrt(6)
+    assert _noisy_bellows(rough, {**{j: hop / 2 for j in range(10)}, 4: loud}, 1.0) is not None
+
+
+def test_a_load_set_down_on_the_fifth_wheel_is_no_bellow_noise():
+    """The drive axle's two bellows step by 1 bar between two samples (a load set down
+    standing): two samples of |2nd difference| = 100 kPa each, clipped at 2× the limit,
+    add 0.31 limit² to the average, not the limit²."""
+    truck = Truck()
+    truck.speed = 0.0
+    truck.cycle(100)
+    truck.faults["bellow_2"] = truck.bellow[2] + 100.0
+    truck.faults["bellow_3"] = truck.bellow[3] + 100.0
+    truck.cycle(200)
+    assert not any(f[0] in BELLOW_GROUPS for f in truck.erratic), truck.erratic
+
+
+def test_bellows_sent_at_asc4s_standard_100_ms_are_not_judged_for_noise():
+    """At 100 ms the body's roll and bounce are in the 2nd difference (a 1.5 Hz swing's is
+    0.9× its amplitude): no ASC4 sample is consecutive, and the check leaves them alone
+    (the trailer's 20 ms bellows are still judged)."""
+    truck = Truck()
+    truck.asc4_every = 10
+    truck.cycle(100)
+    quiet = {j: SENSOR_KPA for j in range(10)}  # (the helper's dither would repeat at 100 ms)
+    assert _noisy_bellows(truck, {**quiet, 2: TEN_TIMES}, 2.0) is None
+    assert _noisy_bellows(truck, {**quiet, 4: TEN_TIMES}, 1.0) is not None
 
 
 ROUGH = [15e3, 20e3, 14e3, 13e3, 12e3]  # Pa: the B/C road's bellow roughness (≥ 12 kPa)

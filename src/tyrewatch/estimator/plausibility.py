@@ -108,6 +108,28 @@ WHEEL_NOISE_LIMIT = 0.25  # km/h, RMS of a wheel speed's 2nd difference: 3.4× t
 WHEEL_NOISE_LIMIT_ROUGH = 0.75
 WHEEL_NOISE_A = 1.0 / 25  # per sample: a 0.5 s average of a 20 ms wheel speed
 WHEEL_TAU = 0.2  # s
+#: kPa, RMS of a bellow pressure's 2nd difference at 20 ms: 4× the simulated √6 × 1.5 kPa
+#: (fault-free ≤ 5.9 on the smooth roads, the body's roll and bounce included). On a rough
+#: road (``rough_road``) the axles' hop is in it, 14-36 kPa fault-free on the B/C road, and
+#: the limit is ``BELLOW_NOISE_LIMIT_ROUGH`` (2.8× that): a sensor at 10× its noise
+#: (37 kPa) is then lost in the road, as its wheel loads are already (docs/vertical.md).
+BELLOW_NOISE_LIMIT = 15.0
+BELLOW_NOISE_LIMIT_ROUGH = 100.0
+BELLOW_NOISE_A = 1.0 / 25  # per sample: a 0.5 s average of a 20 ms bellow pressure
+#: ... and above this multiple of the median bellow's RMS. Fault-free ≤ 1.8 driving on the
+#: smooth roads (2.7 while a trailer is unloaded at once at a stop, at 0.4 of the limit).
+#: Entering a rough road took one bellow to 0.64 of the limit before the road was judged
+#: rough (the bundled drives spliced to their rough-road twins): every bellow's rises.
+BELLOW_NOISE_RATIO = 3.0
+#: s: bellow samples further apart are not consecutive. Judged only on groups sent at
+#: 20 ms: at ASC4's standard 100 ms (INTERFACE.md) the body's own roll and bounce are in
+#: the second difference (≈ 0.9 × their amplitude at 1.5 Hz), and no sample is consecutive.
+BELLOW_NOISE_GAP = 0.03
+#: As ``NOISE_CLIP``, but 4: a pressure may step (a load dropped on the trailer, a kerb),
+#: and a step is two samples of |2nd difference| = its height. Clipped at 2× the limit,
+#: a step adds ≤ 0.31 limit² however high it is; a sensor at 10× its noise is found
+#: within 6 samples.
+BELLOW_NOISE_CLIP = 4.0
 #: The most one sample's squared second difference adds to a noise average, as a multiple
 #: of the limit²: enough that a sensor at 10× its noise is found within 5 samples, little
 #: enough that a storm of garbage (a 100 km/h jump is 10⁵ limit²) is forgotten in ≈ 1.4 s
@@ -287,6 +309,13 @@ class Plausibility:
         # Per gyro: [mean square of the 2nd difference, last value, the one before, its
         # count, samples in a row, its time]
         self._noise: list[list[float]] = [[0.0, _NAN, _NAN, -1, 0, -math.inf] for _ in range(2)]
+        # The same per bellow, and per bellow group its bellows' indices and the group's
+        # time when they were last taken in.
+        self._bellow_noise: list[list[float]] = [[0.0, _NAN, _NAN, -1, 0, -math.inf]
+                                                 for _ in self._bellow_names]
+        self._bellow_groups = tuple((g, tuple(k for k in range(n_bellows) if BELLOWS[k][0] == g))
+                                    for g in dict.fromkeys(BELLOWS[k][0] for k in range(n_bellows)))
+        self._bellow_seen = dict.fromkeys((g for g, _ in self._bellow_groups), -math.inf)
         self._res_live = [False, False]
         self._yaw_run = [-math.inf, -math.inf]
         self._slip_until = -math.inf
@@ -430,6 +459,7 @@ class Plausibility:
         if self._cycles & 1:  # a run of one value is as long seen every other cycle
             self._check_stuck(t, signals, speed > MOVING, found)
         self._check_noise(signals, found)
+        self._check_bellow_noise(signals, inputs.group_time, found)
         # The 20 ms groups' checks run on their own frames, at most every ``CHECK_EVERY``
         # (``LOAD_EVERY`` for the loads' slow average): the low-passes they feed are
         # 0.2-3 s long, and the checks are half of what plausibility costs a cycle.
@@ -505,6 +535,8 @@ class Plausibility:
         self._res_live = [False, False]
         for tr in self._noise:
             tr[4] = 0
+        for tr in self._bellow_noise:
+            tr[4] = 0
         self._wheel_prev = [_NAN] * 8
         self._wheel_lp = [0.0] * 8
         self._theta_check = _NAN
@@ -567,6 +599,45 @@ class Plausibility:
             else:
                 tr[4] = tr[4] + 1 if consecutive else 1
             tr[1], tr[2], tr[3], tr[5] = s.value, tr[1], s.count, s.time
+
+    def _check_bellow_noise(self, signals: Mapping[str, Signal], group_time: Mapping[str, float],
+                            found: list[tuple[str, str]]) -> None:
+        """Each bellow pressure's noise, as the gyros' (``_check_noise``), on the samples
+        of the groups that came since the last cycle. The bellows' checks against each
+        other (siblings, loads) low-pass the noise away, and the wheel loads do not:
+        a trailer bellow at 10× its noise put its axle's loads 2.7 % of static off RMS
+        with the estimate valid (docs/reliability.md, item 4)."""
+        seen = self._bellow_seen
+        limit = BELLOW_NOISE_LIMIT_ROUGH if self.rough_road else BELLOW_NOISE_LIMIT
+        loud: list[int] = []
+        for g, indices in self._bellow_groups:
+            tg = group_time.get(g, -math.inf)
+            if tg == seen[g]:
+                continue
+            seen[g] = tg
+            for k in indices:
+                s = signals.get(self._bellow_names[k])
+                tr = self._bellow_noise[k]
+                if s is None or s.count == tr[3]:
+                    continue
+                consecutive = s.count == tr[3] + 1 and s.time - tr[5] <= BELLOW_NOISE_GAP
+                if consecutive and tr[4] >= 2:
+                    d2 = s.value - 2.0 * tr[1] + tr[2]
+                    tr[0] += BELLOW_NOISE_A * (min(d2 * d2, BELLOW_NOISE_CLIP * limit * limit) - tr[0])
+                    if tr[0] > limit * limit:
+                        loud.append(k)
+                    tr[4] += 1
+                else:
+                    tr[4] = tr[4] + 1 if consecutive else 1
+                tr[1], tr[2], tr[3], tr[5] = s.value, tr[1], s.count, s.time
+        if loud:
+            # A road that turns rough raises every bellow's figure before the road is
+            # judged rough; a failing sensor raises its own.
+            ms = sorted(tr[0] for tr in self._bellow_noise)
+            n = len(ms)
+            median = ms[n // 2] if n % 2 else 0.5 * (ms[n // 2 - 1] + ms[n // 2])
+            found.extend(BELLOWS[k] for k in loud
+                         if self._bellow_noise[k][0] > BELLOW_NOISE_RATIO * BELLOW_NOISE_RATIO * median)
 
     def _check_wheels(self, dt: float, speed: float, r1: float, r2: float,
                       found: list[tuple[str, str]]) -> None:
