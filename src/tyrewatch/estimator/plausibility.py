@@ -609,6 +609,8 @@ class Plausibility:
         with the estimate valid (docs/reliability.md, item 4)."""
         seen = self._bellow_seen
         limit = BELLOW_NOISE_LIMIT_ROUGH if self.rough_road else BELLOW_NOISE_LIMIT
+        clip = BELLOW_NOISE_CLIP * limit * limit
+        get, names, noise = signals.get, self._bellow_names, self._bellow_noise
         loud: list[int] = []
         for g, indices in self._bellow_groups:
             tg = group_time.get(g, -math.inf)
@@ -616,14 +618,15 @@ class Plausibility:
                 continue
             seen[g] = tg
             for k in indices:
-                s = signals.get(self._bellow_names[k])
-                tr = self._bellow_noise[k]
+                s = get(names[k])
+                tr = noise[k]
                 if s is None or s.count == tr[3]:
                     continue
                 consecutive = s.count == tr[3] + 1 and s.time - tr[5] <= BELLOW_NOISE_GAP
                 if consecutive and tr[4] >= 2:
                     d2 = s.value - 2.0 * tr[1] + tr[2]
-                    tr[0] += BELLOW_NOISE_A * (min(d2 * d2, BELLOW_NOISE_CLIP * limit * limit) - tr[0])
+                    d2 *= d2
+                    tr[0] += BELLOW_NOISE_A * ((clip if d2 > clip else d2) - tr[0])
                     if tr[0] > limit * limit:
                         loud.append(k)
                     tr[4] += 1
@@ -633,11 +636,11 @@ class Plausibility:
         if loud:
             # A road that turns rough raises every bellow's figure before the road is
             # judged rough; a failing sensor raises its own.
-            ms = sorted(tr[0] for tr in self._bellow_noise)
+            ms = sorted(tr[0] for tr in noise)
             n = len(ms)
             median = ms[n // 2] if n % 2 else 0.5 * (ms[n // 2 - 1] + ms[n // 2])
-            found.extend(BELLOWS[k] for k in loud
-                         if self._bellow_noise[k][0] > BELLOW_NOISE_RATIO * BELLOW_NOISE_RATIO * median)
+            above = BELLOW_NOISE_RATIO * BELLOW_NOISE_RATIO * median
+            found.extend(BELLOWS[k] for k in loud if noise[k][0] > above)
 
     def _check_wheels(self, dt: float, speed: float, r1: float, r2: float,
                       found: list[tuple[str, str]]) -> None:
