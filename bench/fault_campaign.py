@@ -46,7 +46,7 @@ import numpy as np
 from tyrewatch import faults
 from tyrewatch.config import Config, load_config
 from tyrewatch.estimator.core import State
-from tyrewatch.j1939.dm1 import FMI_DATA_ERRATIC, INPUT_SPNS, input_dtcs
+from tyrewatch.j1939.dm1 import INPUT_SPNS, input_dtcs
 from tyrewatch.names import OUTPUT_NAMES
 from tyrewatch.pipeline import Pipeline, replay_frames
 from tyrewatch.sim.output import read_truth_csv
@@ -275,12 +275,8 @@ def replay(sc: Scenario, frames: Sequence[can.Message], config: Config | None = 
         cycles.append((t_ns, int(e.state)))
         if t_ns >= onset_ns and t_ns % 1_000_000_000 == 0:
             # What the daemon's DM1 would carry now (it is sent once a second).
-            for d in input_dtcs(int(e.stale), p.recent_errors(t_ns)):
+            for d in input_dtcs(int(e.stale), p.recent_errors(t_ns), p.erratic_inputs()):
                 dtcs.add((d.spn, d.fmi))
-            # Not sent yet: what DM1 would add for the signals the checks find erratic.
-            checks = getattr(p.estimator, "checks", None)  # None: a tyrewatch before them
-            for g, sig in checks.erratic if checks is not None else ():
-                dtcs.add((INPUT_SPNS[g][sig], FMI_DATA_ERRATIC))
         if t_ns >= onset_ns:
             if t_ns < onset_ns + max(jump_ns, 0):
                 continue  # the log's clock skipped this span: no truth to compare with

@@ -212,6 +212,18 @@ def test_error_values_map_to_fmi_19_which_replaces_fmi_9():
     assert input_dtcs(0, {"EEC1": ["EngineSpeed"], "CCVS1": ["WheelBasedVehicleSpeed"]}) == frozenset()
 
 
+def test_erratic_inputs_map_to_fmi_2_beside_their_other_dtcs():
+    # The plausibility checks' findings: (group, DBC signal), as Plausibility.erratic.
+    assert input_dtcs(0, erratic=[("VDC2", "YawRate")]) == {Dtc(1808, 2)}
+    assert input_dtcs(0, erratic=[("TRLR_SUSP1", "Axle1LeftBellowPressure"),
+                                  ("ASC4", "BellowPressRearAxleLeft")]) == {Dtc(520480, 2), Dtc(1727, 2)}
+    # A stale group's FMI 9 and an error value's FMI 19 are other failures: both stay.
+    assert input_dtcs(1 << 0, {"VDC2": ["SteerWheelAngle"]}, [("VDC2", "YawRate")]) == {
+        Dtc(1807, 19), Dtc(1808, 9), Dtc(1808, 2), Dtc(1809, 9), Dtc(1810, 9)}
+    # A signal with no SPN of ours is no DTC.
+    assert input_dtcs(0, erratic=[("EEC1", "EngineSpeed"), ("NOPE", "Nothing")]) == frozenset()
+
+
 def test_stale_bits_are_the_estimators_groups():
     assert {g: bit for g, (bit, _) in GROUPS.items()} == STALE_BIT
     assert set(INPUT_SPNS) == set(GROUPS)
@@ -250,3 +262,6 @@ def test_dm1_source_for_the_daemon():
     assert src.dm1.active == {Dtc(513, 9), *(Dtc(s, 19) for s in (1807, 1808, 1809, 1810))}
     assert src.update(1.0, 0, {"VDC2": ["YawRate"]})[0].data[2:6] == bytes((0x10, 0x07, 19, 1))
     assert frames(src.update(2.0, 0)) == [(DM1_FROM_A0, "00 FF 00 00 00 00 FF FF")]
+    # 1727 = 0x06BF: BF 06, then SPN bits 16-18 (0) and FMI 2, occurrence 1
+    assert frames(src.update(3.0, 0, (), [("ASC4", "BellowPressRearAxleLeft")])) == [
+        (DM1_FROM_A0, "00 FF BF 06 02 01 FF FF")]

@@ -177,6 +177,11 @@ class Pipeline:
                 for signal in d.errors:
                     seen[signal] = t_ns
 
+    def erratic_inputs(self) -> frozenset[tuple[str, str]]:
+        """(group, DBC signal) of the inputs the estimator's plausibility checks find wrong
+        now (for DM1's FMI 2)."""
+        return self.estimator.checks.erratic
+
     def recent_errors(self, t_ns: int, window_ns: int = 1_000_000_000) -> dict[str, list[str]]:
         """Input group → the signals that arrived with the J1939 error indicator within
         ``window_ns`` before ``t_ns`` (for DM1's FMI 19)."""

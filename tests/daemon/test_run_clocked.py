@@ -19,6 +19,7 @@ import can
 import pytest
 
 from helpers.notifier import RecordingNotifier
+from tyrewatch import faults
 from tyrewatch.config import load_config
 from tyrewatch.daemon.node import Daemon, Hooks
 from tyrewatch.j1939.address_claim import Name
@@ -262,6 +263,45 @@ def test_dm1_each_second_names_the_missing_brake_pressures(drive, tmp_path: Path
     spns = sorted(d[0] | d[1] << 8 | (d[2] >> 5) << 16 for d in dtcs)
     fmis = {d[2] & 0x1F for d in dtcs}
     assert spns == [1091, 1092, 1093, 1094] and fmis == {9}
+
+
+def dm1_dtcs(sent: list[tuple[int, can.Message]]) -> list[tuple[int, set[tuple[int, int]]]]:
+    """(time, {(SPN, FMI)}) of each DM1 on the bus: a single frame, or a BAM's packets
+    joined (J1939-21). A DTC is SPN bits 0-15 in bytes 1-2, bits 16-18 in the top of byte
+    3 with the FMI below (J1939-73); SPN 0 FMI 0 is "none"."""
+    out, bam = [], None
+    for t, m in sent:
+        pgn = parse_id(m.arbitration_id).pgn
+        if pgn == DM1:
+            out.append((t, bytes(m.data)))
+        elif pgn == 0xEC00 and m.data[0] == 32:
+            bam = (t, int.from_bytes(m.data[1:3], "little"), bytearray())
+        elif pgn == 0xEB00 and bam is not None:
+            bam[2].extend(m.data[1:])
+            if len(bam[2]) >= bam[1]:
+                out.append((bam[0], bytes(bam[2][: bam[1]])))
+                bam = None
+    return [(t, {(d[0] | d[1] << 8 | (d[2] >> 5) << 16, d[2] & 0x1F)
+                 for d in (p[i:i + 4] for i in range(2, len(p) - 3, 4)) if d[:3] != bytes(3)})
+            for t, p in out]
+
+
+def test_dm1_names_an_input_the_plausibility_checks_find_erratic(drive, tmp_path: Path) -> None:
+    """A trailer bellow at 10× its noise from 1 s on (the fault campaign's row): its
+    frames arrive on time and in range, so nothing is stale; the bellows' noise check
+    finds it, and each DM1 from then on carries its SPN with FMI 2, data erratic
+    (520480: TRLR_SUSP1, PS 0x12, field 0 — docs/j1939.md), beside no other DTC."""
+    folder, frames = drive
+    start = frames[0].timestamp
+    noisy = faults.noisy(frames, "TRLR_SUSP1", "Axle1LeftBellowPressure", faults.extra_noise(1.5, 10.0),
+                         seed=1, start=start + 1.0, end=start + 10.0)
+    _, world = run_daemon(folder, tmp_path, noisy, 400)
+    dtcs = dm1_dtcs(world.sent)
+    assert len(dtcs) >= 3
+    before = [d for t, d in dtcs if t - WALL0 < 1.5e9]  # the first DM1 goes at 1.01 s
+    after = [d for t, d in dtcs if t - WALL0 >= 2.0e9]
+    assert before and all(d == set() for d in before), before
+    assert after and all(d == {(520480, 2)} for d in after), after
 
 
 def test_a_vanished_interface_is_reported_reopened_and_estimation_recovers(drive, tmp_path: Path) -> None:

@@ -175,7 +175,8 @@ class Daemon:
                 if last_dm1 is None or t_ns - last_dm1 >= DM1_PERIOD_NS:
                     e = self.pipeline.estimate
                     self._send(self.node.dm1(t_ns, int(e.stale) if e is not None else 0,
-                                             self.pipeline.recent_errors(t_ns)), t_ns)
+                                             self.pipeline.recent_errors(t_ns),
+                                             self.pipeline.erratic_inputs()), t_ns)
                     last_dm1 = t_ns
                 self._write_log()
                 self._service(t_ns)

@@ -9,9 +9,12 @@ A DTC names the SPN of an input signal the estimator uses and a failure mode (FM
 * FMI 19 *received network data in error*: the sender put the J1939 error indicator
   (0xFE, 0xFExx) in the field (``Decoded.errors``) — J1939-73 defines FMI 19 as exactly
   that. It replaces FMI 9 for the same SPN: the sender has said why the value is missing.
-  FMI 2 (data erratic) is for values that arrive but are implausible, which is a
-  plausibility check's finding, not a decoder's; FMI 13 (out of calibration) is a fault
-  of the sensor's calibration, which tyrewatch cannot see.
+* FMI 2 *data erratic*: values that arrive, in range and on time, and that the
+  estimator's plausibility checks find wrong (``estimator/plausibility.py``: stuck, too
+  noisy, against the wheels, the sibling bellows, the yaw rates), for as long as the
+  checks hold the finding. Beside any FMI 9 or 19 of the same SPN: a different failure.
+  FMI 13 (out of calibration) is a fault of the sensor's calibration, which tyrewatch
+  cannot see.
 
 Lamps: all off, always. tyrewatch is an estimator that commands nothing, so no input it
 misses makes the truck unsafe to drive; lighting the amber lamp whenever a trailer
@@ -112,16 +115,20 @@ class Dtc(NamedTuple):
         return bytes((self.spn & 0xFF, (self.spn >> 8) & 0xFF, (self.spn >> 16) << 5 | self.fmi, occurrence))
 
 
-def input_dtcs(stale_bits: int, errors: Mapping[str, Iterable[str]] | None = None) -> frozenset[Dtc]:
+def input_dtcs(stale_bits: int, errors: Mapping[str, Iterable[str]] | None = None,
+               erratic: Iterable[tuple[str, str]] = ()) -> frozenset[Dtc]:
     """The DTCs of the inputs: ``stale_bits`` the TFE_STATUS stale-input field (FMI 9 for
     every required signal of a stale group), ``errors`` group → signals received with the
-    error indicator (FMI 19, which replaces FMI 9 for that SPN). Signals the estimator
-    does not use are no DTC."""
+    error indicator (FMI 19, which replaces FMI 9 for that SPN), ``erratic`` the (group,
+    signal) the plausibility checks find wrong (FMI 2). Signals the estimator does not
+    use are no DTC."""
+    dtcs = {Dtc(spn, FMI_DATA_ERRATIC) for spn in (INPUT_SPNS.get(g, {}).get(s) for g, s in erratic)
+            if spn is not None}
     in_error: set[int] = set()
     for group, signals in (errors or {}).items():
         spns = INPUT_SPNS.get(group, {})
         in_error.update(spns[s] for s in signals if s in spns)
-    dtcs = {Dtc(spn, FMI_NETWORK_DATA_IN_ERROR) for spn in in_error}
+    dtcs.update(Dtc(spn, FMI_NETWORK_DATA_IN_ERROR) for spn in in_error)
     for group, bit in STALE_BIT.items():
         if stale_bits >> bit & 1:
             dtcs.update(Dtc(spn, FMI_ABNORMAL_UPDATE_RATE) for signal, spn in INPUT_SPNS[group].items()
@@ -201,22 +208,21 @@ class Dm1:
 class Dm1Source:
     """The daemon's DM1, fed once a second with what the estimate knows.
 
-    ``update(t, stale_bits, erratic)``: ``stale_bits`` the TFE_STATUS stale-input field;
-    ``erratic`` the input groups received with the error indicator in the fields the
-    estimator uses (every such field gets FMI 19), or a mapping group → the signals
-    in error (only those). Frames as :meth:`Dm1.frames`, from ``source_address``.
+    ``update(t, stale_bits, errors, erratic)``: ``stale_bits`` the TFE_STATUS stale-input
+    field; ``errors`` the input groups received with the error indicator in the fields
+    the estimator uses (every such field gets FMI 19), or a mapping group → the signals
+    in error (only those); ``erratic`` the (group, signal) the plausibility checks find
+    wrong (FMI 2). Frames as :meth:`Dm1.frames`, from ``source_address``.
     """
 
     def __init__(self, source_address: int | None = 0xA0, **options: Any) -> None:
         self.dm1 = Dm1(source_address, **options)
 
-    def update(self, t: float, stale_bits: int,
-               erratic: Iterable[str] | Mapping[str, Iterable[str]] = ()) -> list[can.Message]:
-        if isinstance(erratic, Mapping):
-            errors: Mapping[str, Iterable[str]] = erratic
-        else:
-            errors = {group: INPUT_SPNS.get(group, {}).keys() for group in erratic}
-        return self.dm1.update(input_dtcs(stale_bits, errors), t)
+    def update(self, t: float, stale_bits: int, errors: Iterable[str] | Mapping[str, Iterable[str]] = (),
+               erratic: Iterable[tuple[str, str]] = ()) -> list[can.Message]:
+        in_error: Mapping[str, Iterable[str]] = errors if isinstance(errors, Mapping) else {
+            group: INPUT_SPNS.get(group, {}).keys() for group in errors}
+        return self.dm1.update(input_dtcs(stale_bits, in_error, erratic), t)
 
     def active_count(self) -> int:
         return len(self.dm1.active)

@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import logging
+from collections.abc import Iterable
 from typing import Any
 
 import can
@@ -61,14 +62,16 @@ class J1939Node:
             out.extend(self.outbox.due(t))
         return out
 
-    def dm1(self, t_ns: int, stale_bits: int, errors: dict[str, list[str]]) -> list[can.Message]:
+    def dm1(self, t_ns: int, stale_bits: int, errors: dict[str, list[str]],
+            erratic: Iterable[tuple[str, str]] = ()) -> list[can.Message]:
         """The DM1 due at ``t_ns`` (the daemon calls this once a second): one frame now, or a
         BAM announcement now with its packets queued for :meth:`poll`. ``errors``: input
-        group → signals received with the J1939 error indicator lately."""
+        group → signals received with the J1939 error indicator lately; ``erratic``: the
+        (group, signal) the estimator's plausibility checks find wrong now."""
         t = t_ns / 1e9
         if self.address is not None:
             self.dm1_source.dm1.source_address = self.address
-        frames = self.dm1_source.update(t, stale_bits, errors)
+        frames = self.dm1_source.update(t, stale_bits, errors, erratic)
         if not self.may_send(t) or self.address is None:
             return []
         self.outbox.push(frames)
