@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 
-from tyrewatch import __version__
+from tyrewatch import __version__, faults
 from tyrewatch.cli import main
 from tyrewatch.j1939.codec import STALE_BIT, STATES
 from tyrewatch.logs import open_log
@@ -230,6 +230,31 @@ def test_summary_says_where_the_road_was_rough(simulated: Callable[..., Path], r
         # The same cycles twice: the % printed to 0.05 points, the seconds to 5 ms (0.02 points).
         assert 100 * float(seconds) / (cycles * 0.01) == pytest.approx(float(percent), abs=0.07)
     assert "miss the axles' hop" in r.stdout[r.stdout.index(line(r.stdout, "rough road")) + 1]
+
+
+def test_summary_says_how_long_each_input_was_found_erratic(drive: Path, work: Path, reference: Replay):
+    """A yaw rate frozen from 2 s to 6 s: VDC2 still arrives, so nothing is stale, and the
+    validity alone would not say why the estimate went to fault. The summary names the
+    signal the plausibility checks found wrong, and for how long: from STUCK_S after it
+    froze (3.5 s of the 4 frozen) to HOLD_S (1 s) after the checks pass again, which takes
+    the yaw-rate check's residual, low-passed and with hysteresis, a moment once the
+    value moves (measured 4.88 s in all). The clean drive has no such line."""
+    assert not [s for s in reference.stdout if s.startswith("  erratic")]
+    frames = list(can.LogReader(str(drive / "drive.log")))
+    t0 = frames[0].timestamp
+    with can.Logger(str(work / "frozen.log")) as out:
+        for m in faults.stuck(frames, "VDC2", "YawRate", start=t0 + 2.0, end=t0 + 6.0):
+            out(m)
+    r = replay(work / "frozen.log", drive / "vehicle.toml", work / "frozen.csv")
+    assert r.code == 0, r.stderr
+    said = line(r.stdout, "erratic")
+    found = re.fullmatch(r"  erratic s\(%\) VDC2\.YawRate (\d+\.\d\d) \((\d+\.\d)\)", said)
+    assert found is not None, said
+    seconds, percent = float(found[1]), float(found[2])
+    assert 4.4 <= seconds <= 5.2, seconds
+    assert percent == pytest.approx(100 * seconds / 8.0, abs=0.1)
+    stale = dict(re.findall(r"(\w+) (\d+\.\d\d) \(", line(r.stdout, "stale")))
+    assert float(stale["VDC2"]) == 0.0
 
 
 def test_summary_counts_rejections_stale_time_and_sent_frames(drive: Path, work: Path, reference: Replay):

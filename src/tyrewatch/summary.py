@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 from collections import Counter
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 
 from tyrewatch.estimator.core import (
@@ -34,6 +34,7 @@ _FORCE_ROWS = (
 )
 _WHEEL_ROWS = (("front", "rear"), ("trailer1", "trailer2"), ("trailer3",))
 _STALE_PER_LINE = 5
+_ERRATIC_PER_LINE = 3
 
 
 @dataclass
@@ -54,6 +55,8 @@ class Summary:
         self.last_ns: int | None = None
         self.states: Counter[State] = Counter()
         self.stale_cycles: dict[str, int] = dict.fromkeys(STALE_BIT, 0)
+        # Cycles each input was found wrong by the plausibility checks (DM1's FMI 2).
+        self.erratic_cycles: Counter[tuple[str, str]] = Counter()
         self.peaks: dict[str, Peak] = {}
         # Per axle, cycles with its bellows' roughness above the rough-road gate.
         self.rough_cycles: dict[str, int] = dict.fromkeys(ROUGHNESS_NAMES, 0)
@@ -64,8 +67,11 @@ class Summary:
         self._trailer_state = -1
         self._trailer_adoptions = 0.0
 
-    def add(self, t_ns: int, estimate: Estimate) -> None:
-        """One estimator cycle at ``t_ns``."""
+    def add(self, t_ns: int, estimate: Estimate, erratic: Iterable[tuple[str, str]] = ()) -> None:
+        """One estimator cycle at ``t_ns``; ``erratic``: the inputs (group, DBC signal) the
+        plausibility checks find wrong in it (``Pipeline.erratic_inputs``)."""
+        for key in erratic:
+            self.erratic_cycles[key] += 1
         if self.first_ns is None:
             self.first_ns = t_ns
         self.last_ns = t_ns
@@ -126,8 +132,8 @@ class Summary:
         return (t_ns - (self.first_ns or 0)) / 1e9
 
     def lines(self) -> list[str]:
-        """The estimate part of the report: validity, stale inputs, rough road, the trailer
-        weighed, peaks (≤ 16 lines)."""
+        """The estimate part of the report: validity, stale and erratic inputs, rough road, the trailer
+        weighed, peaks (≤ 16 lines, and one for every three inputs found erratic)."""
         if not self.cycles:
             return ["  estimator    no cycle ran"]
         others = ", ".join(f"{s.name.lower()} {100 * self.fraction(self.states[s]):.1f} %"
@@ -140,6 +146,15 @@ class Summary:
             out.append(f"  {label:<12} " + "  ".join(
                 f"{g} {self.stale_seconds(g):.2f} ({100 * self.fraction(self.stale_cycles[g]):.1f})"
                 for g in groups[i:i + _STALE_PER_LINE]))
+        if self.erratic_cycles:
+            # Arriving, in range, and wrong: why the validity above is what it is, when no
+            # group was stale (docs/reliability.md).
+            found = sorted(self.erratic_cycles.items())
+            for i in range(0, len(found), _ERRATIC_PER_LINE):
+                label = "erratic s(%)" if i == 0 else ""
+                out.append(f"  {label:<12} " + "  ".join(
+                    f"{g}.{sig} {c * self.period_ns / 1e9:.2f} ({100 * self.fraction(c):.1f})"
+                    for (g, sig), c in found[i:i + _ERRATIC_PER_LINE]))
         rough = {n.removeprefix("bellow_roughness_"): c for n, c in self.rough_cycles.items() if c}
         if rough:
             # The wheel loads there miss the axles' hop, which no bellow pressure contains.

@@ -29,7 +29,11 @@ that disagrees (``erratic``: for DM1, FMI 2 *data erratic*). Each check, and why
   driven or braked wheel's slip swings with its tyre load at the axle's hop, and the
   limit of the drive axle's and the trailer's wheels is ``WHEEL_NOISE_LIMIT_ROUGH`` (as an
   ABS's rough-road detection does, the road is told from the bellow pressures:
-  ``rough_road``).
+  ``rough_road``). The bellow pressures likewise, where they come every 20 ms:
+  ``BELLOW_NOISE_LIMIT`` (4× the simulated sensors'; the body's roll and bounce are
+  ≤ 1.6× in it), ``BELLOW_NOISE_LIMIT_ROUGH`` on a rough road (the hop is in it), and
+  ``BELLOW_NOISE_RATIO`` × the median bellow's, so that a road turning rough, which
+  raises them all, is no sensor's fault.
 - **yaw rates against the wheels**: a non-driven axle's wheels roll at u ∓ r·track/2
   whatever its lateral slip, so (v_right − v_left)/track is the unit's yaw rate (over
   cos δ on the steered front axle). The tractor is checked against its front axle (the
