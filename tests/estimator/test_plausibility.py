@@ -21,7 +21,6 @@ from tyrewatch.estimator.plausibility import (
     BELLOW_NOISE_LIMIT,
     BELLOW_NOISE_LIMIT_ROUGH,
     LOAD_TOLERANCE,
-    MANOEUVRE_A,
     ROUGH_HOLD_S,
     SIBLING_LIMIT,
     SIBLING_LIMIT_ROUGH,
@@ -460,24 +459,35 @@ def test_the_dampers_jacking_is_taken_off_the_bellows_loads_on_a_rough_road(roug
 BETWEEN = 0.5 * (SIBLING_LIMIT + SIBLING_LIMIT_ROUGH)
 
 
-@pytest.mark.parametrize(("rough", "ay", "kpa", "found"), [
-    (False, 2.0, BETWEEN, True),
-    (True, 2.0, BETWEEN, False),
-    (True, 0.0, BETWEEN, True),  # driving calmly on the rough road: the smooth limit
-    (True, 2.0, 100.0, True),  # 1 bar is found in a manoeuvre on the rough road as well
+@pytest.mark.parametrize(("rough", "motion", "kpa", "found"), [
+    (False, "swing", BETWEEN, True),
+    (True, "swing", BETWEEN, False),  # a lane change on the rough road: its limit
+    (True, "steady", BETWEEN, True),  # a steady turn on it: the smooth limit
+    (True, "calm", BETWEEN, True),  # driving straight on it: the smooth limit
+    (True, "swing", 100.0, True),  # 1 bar is found in a manoeuvre on the rough road as well
 ])
-def test_the_bellow_siblings_limit_on_a_rough_road(rough, ay, kpa, found):
+def test_the_bellow_siblings_limit_on_a_rough_road(rough, motion, kpa, found):
     """A lane change or braking on the rough road takes a trailer bellow up to 53-59 kPa
-    from its siblings (low-passed) fault-free: there, while the trailer's acceleration is
-    above MANOEUVRE_A, the limit is SIBLING_LIMIT_ROUGH; calm driving on it stays at 36."""
-    assert ay == 0.0 or ay > MANOEUVRE_A
+    from its siblings (low-passed) fault-free: there, while the trailer's acceleration
+    moves more than MANOEUVRE_A off its average over MANOEUVRE_TAU, the limit is
+    SIBLING_LIMIT_ROUGH. A steady turn does not drive the siblings apart (≤ 38.5 kPa in
+    the bundled drives' steady phases on that road), nor does calm driving (≤ 40)."""
     truck = Truck()
-    truck.ay_trailer = ay
     if rough:
         truck.roughness = ROUGH
-    truck.cycle(100)
+    truck.ay_trailer = 2.0 if motion == "steady" else 0.0
+    truck.cycle(300)  # the steady turn's 2 m/s² long enough for its average to follow
+
+    def drive(n: int) -> None:
+        for _ in range(n):
+            if motion == "swing":  # ±2.5 m/s² at 0.4 Hz: a lane change's
+                truck.ay_trailer = 2.5 * math.sin(2 * math.pi * 0.4 * truck.t)
+            truck.cycle()
+
+    drive(100)
+    assert (motion == "swing") is (truck.t < truck.checks._manoeuvre_until)
     truck.bellow[6] += kpa  # trailer axle 2 left, its noise kept (a constant would be stuck)
-    truck.cycle(300)
+    drive(300)
     assert (truck.erratic == {("TRLR_SUSP1", "Axle2LeftBellowPressure")}) is found, truck.erratic
 
 

@@ -58,8 +58,10 @@ that disagrees (``erratic``: for DM1, FMI 2 *data erratic*). Each check, and why
   ``SIBLING_TAU`` the fault-free deviation is ≤ 33 kPa (a lane change, the rough road), so
   1 bar is found in 0.2 s and 0.5 bar not reliably; a lane change or braking on the rough
   road reaches 53 kPa (59 on another seed's road), and there the limit is
-  ``SIBLING_LIMIT_ROUGH`` while the trailer manoeuvres (1 bar in ≈ 0.5 s); driving calmly
-  on it the deviation stays at 36 kPa, and the smooth limit holds.
+  ``SIBLING_LIMIT_ROUGH`` while the trailer manoeuvres (1 bar in ≈ 0.5 s): while its
+  acceleration changes, not while it holds a turn or a braking, which do not drive the
+  siblings apart; driving calmly or in a steady turn on it the deviation stays within
+  40 kPa, and the smooth limit holds (1 bar in 0.2 s).
   The tractor has one bellow per side and axle, nothing to compare with: a tractor
   bellow's offset is found only when it moves its axle's load past the load check's
   tolerance.
@@ -145,12 +147,18 @@ THETA_TAU = 2.0  # s: the complementary filter's pull towards the hitch-angle se
 THETA_LIMIT = 0.03  # rad (fault-free ≤ 0.01)
 SIBLING_TAU = 0.3  # s
 SIBLING_LIMIT = 50.0  # kPa (fault-free ≤ 33 after SIBLING_TAU, on every smooth-road scenario)
-#: kPa on a rough road while the trailer manoeuvres (its |a_y| or |a_x| above
-#: ``MANOEUVRE_A`` within ``MANOEUVRE_HOLD_S``): fault-free 53 (seed 0) and 59 (seed 1).
-#: Driving calmly on that road they stay at 36, and the smooth limit holds.
+#: kPa on a rough road while the trailer manoeuvres (its a_y or a_x more than
+#: ``MANOEUVRE_A`` off their average over ``MANOEUVRE_TAU``, within ``MANOEUVRE_HOLD_S``):
+#: fault-free 53 (seed 0) and 59 (seed 1) in the lane change and the braking's onset.
+#: Driving calmly on that road, or holding the step steer's 0.25 g turn or the braking,
+#: they stay within 40 (38.5 braking in the turn, 40.0 straight on seed 1's road) and the
+#: smooth limit holds. (Until 2026-12-25 the size of a_y or a_x, not its change, said
+#: manoeuvre: a steady turn kept the rough limit, and a 0.5 bar offset in the braking on
+#: that road was valid while wrong 9.1 s, now 0.6 s.)
 SIBLING_LIMIT_ROUGH = 80.0
-MANOEUVRE_A = 1.0  # m/s², the trailer's lateral or longitudinal acceleration
+MANOEUVRE_A = 1.0  # m/s², the trailer's lateral or longitudinal acceleration off its average
 MANOEUVRE_HOLD_S = 1.0  # s
+MANOEUVRE_TAU = 1.0  # s
 #: s the road stays rough after the median axle's bellow roughness fell back below the
 #: vertical forces' gate (``ROUGH_ROAD_PA``; the median, as one faulty transducer's noise
 #: is not a road): the checks' averages forget the road's share that slowly.
@@ -342,6 +350,7 @@ class Plausibility:
         self.rough_road = False  # the bellows say the road is rough (the looser limits apply)
         self._rough_until = -math.inf
         self._manoeuvre_until = -math.inf  # the trailer's |a_y| or |a_x| above MANOEUVRE_A until
+        self._a_slow = [_NAN, _NAN]  # the trailer's a_y, a_x low-passed over MANOEUVRE_TAU
         self.articulation_ok = True
         self.loads_ok = True
         self.excluded: frozenset[int] = frozenset()  # wheel indices left out of their axle's speed
@@ -438,10 +447,15 @@ class Plausibility:
         ax = s.value if s is not None and t - s.time <= FRESH_S else _NAN
         if ax > SLIP_AX or ax < -SLIP_AX:
             self._slip_until = t + SLIP_HOLD
-        for name in ("trailer_ay_sensor", "trailer_ax_sensor"):
+        slow = self._a_slow
+        a = dt / (MANOEUVRE_TAU + dt)
+        for k, name in enumerate(("trailer_ay_sensor", "trailer_ax_sensor")):
             s = get(name)
-            if s is not None and t - s.time <= FRESH_S and abs(s.value) > MANOEUVRE_A:
-                self._manoeuvre_until = t + MANOEUVRE_HOLD_S
+            if s is not None and t - s.time <= FRESH_S:
+                x = s.value
+                slow[k] = x if slow[k] != slow[k] else slow[k] + a * (x - slow[k])
+                if abs(x - slow[k]) > MANOEUVRE_A:
+                    self._manoeuvre_until = t + MANOEUVRE_HOLD_S
         wheel_times = (self._wheel_time[0], self._wheel_time[1])
         judged = self._wheels_judged
         new_hrw, new_trl = wheel_times[0] != judged[0], wheel_times[1] != judged[1]
