@@ -20,6 +20,7 @@ from pathlib import Path
 import can
 import pytest
 
+from tyrewatch import faults
 from tyrewatch.cli import main
 from tyrewatch.config import load_config
 from tyrewatch.diag.monitor_state import MonitorState
@@ -135,6 +136,20 @@ def test_once_shows_a_missing_and_a_stale_input(drive: Path, frames: list[can.Me
     assert code == 0 and "state DEGRADED" in out and "stale inputs: TRLR_WS" in out
     cells = line_of(out, "TRLR_WS")
     assert cells[2] == "0" and 2980 <= int(cells[4]) <= 3020  # ms since its last frame, 3 s before the end
+
+
+def test_once_shows_an_input_the_plausibility_checks_find_wrong(drive: Path, frames: list[can.Message],
+                                                                 tmp_path: Path) -> None:
+    """A yaw rate frozen for the last 3 s: VDC2 arrives on time, so no input is stale, and
+    the header names the signal the checks found wrong (as DM1 does, FMI 2)."""
+    t0 = frames[0].timestamp
+    frozen = write_log(tmp_path / "frozen.log", faults.stuck(frames, "VDC2", "YawRate", start=t0 + 3.0))
+    config = str(drive / "vehicle.toml")
+    code, out, _ = monitor("--config", config, "--replay", str(frozen), "--once")
+    assert code == 0 and "state FAULT" in out
+    assert "erratic inputs: VDC2.YawRate (DM1 FMI 2)" in out and "stale inputs" not in out
+    code, out, _ = monitor("--config", config, "--replay", str(drive / "drive.log"), "--once")
+    assert code == 0 and "erratic inputs" not in out
 
 
 def test_once_with_seconds_stops_early(drive: Path) -> None:

@@ -81,6 +81,7 @@ class Snapshot:
     cycles: int
     note: str | None
     trailer: str = ""  # the trailer the estimator computes with (weighed by its bellows or not)
+    erratic: tuple[str, ...] = ()  # "GROUP.Signal" the plausibility checks find wrong (DM1's FMI 2)
 
     def estimate(self, name: str) -> float | None:
         return dict(self.estimates)[name]
@@ -151,10 +152,11 @@ class MonitorState:
             estimates = tuple((n, _finite(e.values.get(n))) for n in OUTPUT_NAMES)
             state, rollover = STATES[int(e.state)], ROLLOVER_WARNINGS[int(e.rollover)]
         elapsed = t - self._first if t is not None and self._first is not None else 0.0
+        erratic = tuple(f"{g}.{sig}" for g, sig in sorted(p.erratic_inputs()))
         return Snapshot(self.source, t, max(elapsed, 0.0), state, rollover,
                         tuple(g for g, bit in STALE_BIT.items() if stale_bits >> bit & 1), tuple(lines),
                         estimates, tuple(others), p.frames_received, p.cycles, note,
-                        trailer_text(p.estimator))
+                        trailer_text(p.estimator), erratic)
 
 
 def trailer_text(est: Estimator) -> str:

@@ -54,6 +54,9 @@ def header(s: Snapshot) -> Panel:
         lines.append(Text(s.trailer))
     if s.stale:
         lines.append(Text(f"stale inputs: {', '.join(s.stale)}", style="bold yellow"))
+    if s.erratic:
+        # Arriving and in range, but wrong: the outputs that need them are blanked as if stale.
+        lines.append(Text(f"erratic inputs: {', '.join(s.erratic)} (DM1 FMI 2)", style="bold red"))
     if s.note:
         lines.append(Text(s.note, style="italic"))
     return Panel(Group(*lines), padding=(0, 1))
