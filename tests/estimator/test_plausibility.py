@@ -316,7 +316,7 @@ def test_a_road_turning_rough_is_not_ten_noisy_bellows():
 
 
 def test_on_a_rough_road_a_bellow_is_judged_against_the_rough_limit():
-    """On the B/C road the axles' hop puts 14-36 kPa into the 2nd difference fault-free:
+    """On the B/C road the axles' hop puts up to 42 kPa into the 2nd difference fault-free:
     a bellow as noisy as the hop (one axle can be twice as rough as the median) is no
     finding there, one far noisier is."""
     hop = 40.0 / math.sqrt(6)  # 40 kPa of 2nd difference

@@ -30,8 +30,8 @@ that disagrees (``erratic``: for DM1, FMI 2 *data erratic*). Each check, and why
   limit of the drive axle's and the trailer's wheels is ``WHEEL_NOISE_LIMIT_ROUGH`` (as an
   ABS's rough-road detection does, the road is told from the bellow pressures:
   ``rough_road``). The bellow pressures likewise, where they come every 20 ms:
-  ``BELLOW_NOISE_LIMIT`` (4× the simulated sensors'; the body's roll and bounce are
-  ≤ 1.6× in it), ``BELLOW_NOISE_LIMIT_ROUGH`` on a rough road (the hop is in it), and
+  ``BELLOW_NOISE_LIMIT`` (4× the simulated sensors'; with the body's roll and bounce
+  they reach 1.6× it), ``BELLOW_NOISE_LIMIT_ROUGH`` on a rough road (the hop is in it), and
   ``BELLOW_NOISE_RATIO`` × the median bellow's, so that a road turning rough, which
   raises them all, is no sensor's fault.
 - **yaw rates against the wheels**: a non-driven axle's wheels roll at u ∓ r·track/2
@@ -115,17 +115,20 @@ WHEEL_NOISE_LIMIT_ROUGH = 0.75
 WHEEL_NOISE_A = 1.0 / 25  # per sample: a 0.5 s average of a 20 ms wheel speed
 WHEEL_TAU = 0.2  # s
 #: kPa, RMS of a bellow pressure's 2nd difference at 20 ms: 4× the simulated √6 × 1.5 kPa
-#: (fault-free ≤ 5.9 on the smooth roads, the body's roll and bounce included). On a rough
-#: road (``rough_road``) the axles' hop is in it, 14-36 kPa fault-free on the B/C road, and
-#: the limit is ``BELLOW_NOISE_LIMIT_ROUGH`` (2.8× that): a sensor at 10× its noise
-#: (37 kPa) is then lost in the road, as its wheel loads are already (docs/vertical.md).
+#: (fault-free ≤ 5.9 on the smooth roads, the body's roll and bounce included; up to 9.6
+#: on a rough one before it is judged rough). On a rough road (``rough_road``) the axles'
+#: hop is in it, up to 42 kPa fault-free on the B/C road (44 with the trailer unloaded at
+#: once), and the limit is ``BELLOW_NOISE_LIMIT_ROUGH`` (2.3× that): a sensor
+#: at 10× its noise (37 kPa) is then lost in the road, as its wheel loads are already
+#: (docs/vertical.md).
 BELLOW_NOISE_LIMIT = 15.0
 BELLOW_NOISE_LIMIT_ROUGH = 100.0
 BELLOW_NOISE_A = 1.0 / 25  # per sample: a 0.5 s average of a 20 ms bellow pressure
-#: ... and above this multiple of the median bellow's RMS. Fault-free ≤ 1.8 driving on the
-#: smooth roads (2.7 while a trailer is unloaded at once at a stop, at 0.4 of the limit).
-#: Entering a rough road took one bellow to 0.64 of the limit before the road was judged
-#: rough (the bundled drives spliced to their rough-road twins): every bellow's rises.
+#: ... and above this multiple of the median bellow's RMS. Fault-free ≤ 1.8 driving on a
+#: road judged smooth (3.2 while a trailer is unloaded at once at a stop, at 0.39 of the
+#: limit). Entering a rough road took one bellow to 0.64 of the limit before the road was
+#: judged rough (the bundled drives spliced to their rough-road twins): every bellow's
+#: rises. Figures: ``python bench/plausibility_margins.py``.
 BELLOW_NOISE_RATIO = 3.0
 #: s: bellow samples further apart are not consecutive. Judged only on groups sent at
 #: 20 ms: at ASC4's standard 100 ms (INTERFACE.md) the body's own roll and bounce are in
@@ -134,7 +137,7 @@ BELLOW_NOISE_GAP = 0.03
 #: As ``NOISE_CLIP``, but 4: a pressure may step (a load dropped on the trailer, a kerb),
 #: and a step is two samples of |2nd difference| = its height. Clipped at 2× the limit,
 #: a step adds ≤ 0.31 limit² however high it is; a sensor at 10× its noise is found
-#: within 6 samples.
+#: within 15 samples (0.28-0.33 s in the fault campaign).
 BELLOW_NOISE_CLIP = 4.0
 #: The most one sample's squared second difference adds to a noise average, as a multiple
 #: of the limit²: enough that a sensor at 10× its noise is found within 5 samples, little
@@ -151,10 +154,11 @@ SIBLING_LIMIT = 50.0  # kPa (fault-free ≤ 33 after SIBLING_TAU, on every smoot
 #: ``MANOEUVRE_A`` off their average over ``MANOEUVRE_TAU``, within ``MANOEUVRE_HOLD_S``):
 #: fault-free 53 (seed 0) and 59 (seed 1) in the lane change and the braking's onset.
 #: Driving calmly on that road, or holding the step steer's 0.25 g turn or the braking,
-#: they stay within 40 (38.5 braking in the turn, 40.0 straight on seed 1's road) and the
-#: smooth limit holds. (Until 2026-12-25 the size of a_y or a_x, not its change, said
-#: manoeuvre: a steady turn kept the rough limit, and a 0.5 bar offset in the braking on
-#: that road was valid while wrong 9.1 s, now 0.6 s.)
+#: they stay within 40 (38.5 braking in the turn, 40.0 straight on seed 1's road;
+#: ``python bench/plausibility_margins.py``) and the smooth limit holds. (Until 2026-12-25
+#: the size of a_y or a_x, not its change, said manoeuvre: a steady turn kept the rough
+#: limit, and a 0.5 bar offset in the braking on that road was valid while wrong 9.1 s,
+#: now 0.6 s.)
 SIBLING_LIMIT_ROUGH = 80.0
 MANOEUVRE_A = 1.0  # m/s², the trailer's lateral or longitudinal acceleration off its average
 MANOEUVRE_HOLD_S = 1.0  # s
@@ -349,7 +353,7 @@ class Plausibility:
         self.suspect_bits = 0
         self.rough_road = False  # the bellows say the road is rough (the looser limits apply)
         self._rough_until = -math.inf
-        self._manoeuvre_until = -math.inf  # the trailer's |a_y| or |a_x| above MANOEUVRE_A until
+        self._manoeuvre_until = -math.inf  # the trailer's a_y or a_x MANOEUVRE_A off its average until
         self._a_slow = [_NAN, _NAN]  # the trailer's a_y, a_x low-passed over MANOEUVRE_TAU
         self.articulation_ok = True
         self.loads_ok = True
