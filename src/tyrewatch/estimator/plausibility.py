@@ -242,6 +242,25 @@ _NO_SIGNAL = Signal()
 _NAN = math.nan
 
 
+def _noise_sample(tr: list[float], s: Signal, gap: float, weight: float, clip: float) -> bool:
+    """A new sample ``s`` into a noise tracker ``tr`` ([mean square of the 2nd difference,
+    last value, the one before, its count, samples in a row, its time]); whether its mean
+    square took it (the third consecutive sample on). Consecutive samples only: across a
+    gap longer than ``gap`` (s) the motion itself has moved on. Each squared 2nd
+    difference counts at most ``clip``, with ``weight`` per sample."""
+    consecutive = s.count == tr[3] + 1 and s.time - tr[5] <= gap
+    judged = consecutive and tr[4] >= 2
+    if judged:
+        d2 = s.value - 2.0 * tr[1] + tr[2]
+        d2 *= d2
+        tr[0] += weight * ((clip if d2 > clip else d2) - tr[0])
+        tr[4] += 1
+    else:
+        tr[4] = tr[4] + 1 if consecutive else 1
+    tr[1], tr[2], tr[3], tr[5] = s.value, tr[1], s.count, s.time
+    return judged
+
+
 class Plausibility:
     """The checks of one estimator: ``accept`` every frame, ``update`` every cycle.
 
@@ -610,17 +629,8 @@ class Plausibility:
             s = signals.get(name)
             if s is None or s.count == tr[3]:
                 continue
-            # Consecutive samples only: across a gap the motion itself has moved on.
-            consecutive = s.count == tr[3] + 1 and s.time - tr[5] <= NOISE_GAP
-            if consecutive and tr[4] >= 2:
-                d2 = s.value - 2.0 * tr[1] + tr[2]
-                tr[0] += NOISE_A * (min(d2 * d2, _NOISE_CLIP) - tr[0])
-                if tr[0] > NOISE_LIMIT * NOISE_LIMIT:
-                    found.append(ident)
-                tr[4] += 1
-            else:
-                tr[4] = tr[4] + 1 if consecutive else 1
-            tr[1], tr[2], tr[3], tr[5] = s.value, tr[1], s.count, s.time
+            if _noise_sample(tr, s, NOISE_GAP, NOISE_A, _NOISE_CLIP) and tr[0] > NOISE_LIMIT * NOISE_LIMIT:
+                found.append(ident)
 
     def _check_bellow_noise(self, signals: Mapping[str, Signal], group_time: Mapping[str, float],
                             found: list[tuple[str, str]]) -> None:
@@ -644,17 +654,8 @@ class Plausibility:
                 tr = noise[k]
                 if s is None or s.count == tr[3]:
                     continue
-                consecutive = s.count == tr[3] + 1 and s.time - tr[5] <= BELLOW_NOISE_GAP
-                if consecutive and tr[4] >= 2:
-                    d2 = s.value - 2.0 * tr[1] + tr[2]
-                    d2 *= d2
-                    tr[0] += BELLOW_NOISE_A * ((clip if d2 > clip else d2) - tr[0])
-                    if tr[0] > limit * limit:
-                        loud.append(k)
-                    tr[4] += 1
-                else:
-                    tr[4] = tr[4] + 1 if consecutive else 1
-                tr[1], tr[2], tr[3], tr[5] = s.value, tr[1], s.count, s.time
+                if _noise_sample(tr, s, BELLOW_NOISE_GAP, BELLOW_NOISE_A, clip) and tr[0] > limit * limit:
+                    loud.append(k)
         if loud:
             # A road that turns rough raises every bellow's figure before the road is
             # judged rough; a failing sensor raises its own.
