@@ -257,6 +257,29 @@ def test_summary_says_how_long_each_input_was_found_erratic(drive: Path, work: P
     assert float(stale["VDC2"]) == 0.0
 
 
+def test_a_noisy_bellow_is_an_erratic_input_not_a_rough_road(drive: Path, work: Path):
+    """A trailer bellow at 10× its noise from 2 s to 6 s raises its own axle's roughness
+    above the rough-road gate; the road is judged by the median axle, which stays smooth.
+    The summary names the bellow erratic and says nothing of a rough road."""
+    frames = list(can.LogReader(str(drive / "drive.log")))
+    t0 = frames[0].timestamp
+    with can.Logger(str(work / "noisy-bellow.log")) as out:
+        for m in faults.noisy(frames, "TRLR_SUSP1", "Axle2LeftBellowPressure", faults.extra_noise(1.5, 10.0),
+                              seed=1, start=t0 + 2.0, end=t0 + 6.0):
+            out(m)
+    r = replay(work / "noisy-bellow.log", drive / "vehicle.toml", work / "noisy-bellow.csv",
+               "--mcap", str(work / "noisy-bellow.mcap"))
+    assert r.code == 0, r.stderr
+    assert line(r.stdout, "erratic").startswith("  erratic s(%) TRLR_SUSP1.Axle2LeftBellowPressure ")
+    assert not [s for s in r.stdout if s.startswith("  rough road")], r.stdout
+    with open(work / "noisy-bellow.mcap", "rb") as f:
+        diagnostics = [json.loads(m.data)["estimator"]
+                       for _, _, m in make_reader(f).iter_messages(topics=["/diagnostics"])]
+    # The noisy axle's own roughness did pass the gate (the summary's line was for it).
+    assert max(d["bellow_roughness_trailer2"] for d in diagnostics) > 6.0
+    assert all(d["rough_road"] == 0.0 for d in diagnostics)
+
+
 def test_summary_counts_rejections_stale_time_and_sent_frames(drive: Path, work: Path, reference: Replay):
     lines = (drive / "drive.log").read_text().splitlines()
     t0 = stamp(lines[0])

@@ -86,9 +86,12 @@ class Summary:
         weighing = diagnostics.get("trailer_weighing")
         if weighing is not None:
             self._note_trailer(t_ns, int(weighing), diagnostics)
-        for name in ROUGHNESS_NAMES:
-            if diagnostics.get(name, 0.0) > ROUGH_ROAD_KPA:
-                self.rough_cycles[name] += 1
+        # Only while the road is judged rough (the median axle, ``Plausibility.rough_road``):
+        # one noisy bellow raises its own axle's roughness, which is the sensor, not the road.
+        if diagnostics.get("rough_road", 0.0) == 1.0:
+            for name in ROUGHNESS_NAMES:
+                if diagnostics.get(name, 0.0) > ROUGH_ROAD_KPA:
+                    self.rough_cycles[name] += 1
         peaks = self.peaks
         for name, value in estimate.values.items():
             if value is None or value != value:  # not valid, or NaN
