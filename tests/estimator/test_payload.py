@@ -115,9 +115,10 @@ def test_loads_that_fit_no_trailer_are_refused_with_the_reason():
     (1.04, 0.0, False), (0.96, 0.0, False), (1.06, 0.0, True), (0.94, 0.0, True),
     (1.0, 0.015, False), (1.0, -0.015, False), (1.0, 0.025, True), (1.0, -0.025, True)])
 def test_what_differs_enough_to_be_adopted(mass, cog, adopt):
-    """Thresholds 5 % of the mass (8 % on a rough road) and 2 % of the king pin → axles
-    length: above the fault-free weighing's spread with the right config (≤ 0.02 %
-    smooth, up to +5.5 % on the B/C road; the CoG within 0.6 % of that length)."""
+    """Thresholds 5 % of the mass (8 % on a rough road whose jacking the bellows' loads
+    carry) and 2 % of the king pin → axles length: above the fault-free weighing's spread
+    with the right config (≤ 0.02 % smooth, up to +5.5 % on the B/C road without the
+    jacking taken off, ±1.3 % with it; the CoG within 0.6 % of that length)."""
     rp = FULL.rigid
     load = payload.TrailerLoad(rp.m2 * mass, rp.lft + cog * (rp.lft + rp.lrt), 0.0, 1.0)
     assert payload.differs(load, rp) is adopt
@@ -252,6 +253,31 @@ def test_on_the_rough_road_the_adoption_keeps_the_load_averages(simulated, tmp_p
     assert not np.any(r.state == State.FAULT)
     first = int(np.argmax(r.state == State.VALID))
     assert np.all(r.state[first:] == State.VALID)
+
+
+@pytest.mark.parametrize("dampers", [True, False], ids=["damper keys", "no damper keys"])
+def test_on_the_rough_road_a_trailer_6_percent_off_is_adopted_when_the_jacking_is_corrected(
+        simulated, tmp_path, dampers):
+    """straight_rough with the trailer's mass and inertia configured 6.5 % high. With the
+    bundled config's [[axle]] damper keys the dampers' jacking is taken off every group's
+    bellows, the weighing is within 1.5 % there as on a smooth road, and the smooth road's
+    5 % threshold applies: adopted. Without them the bellows read up to 5.5 % heavy on
+    that road, the rough road's 8 % applies and the config's trailer stands."""
+    folder = simulated("straight_rough")
+    cfg = (folder / "vehicle.toml").read_text()
+    trailer = cfg.index("[trailer]")
+    head, tail = cfg[:trailer], cfg[trailer:]
+    tail = tail.replace("mass = 19550.0", "mass = 20821.0")  # +6.5 %
+    text = head + tail
+    if not dampers:
+        text = "".join(line for line in text.splitlines(keepends=True) if not line.startswith("damper_"))
+    config = tmp_path / "heavier.toml"
+    config.write_text(text)
+    r = replay(folder, config=config)
+    assert r.estimator.checks.jacking_corrected is dampers
+    assert r.estimator.trailer_adoptions == int(dampers)
+    expected = 19550.0 if dampers else 20821.0
+    assert r.estimator.p.rigid.m2 / expected == pytest.approx(1.0, abs=0.015)
 
 
 @pytest.mark.slow

@@ -651,7 +651,7 @@ class Estimator:
         if why is not None:
             self.trailer_weighing = TRAILER_REFUSED
             return
-        if not payload.differs(load, rp, chk.rough_road):
+        if not payload.differs(load, rp, chk.rough_road and not chk.jacking_corrected):
             return
         self._build(payload.adapted_params(self.p, load.mass, load.hitch_to_cog), self.vertical.filter)
         self.checks.rejected_frames = chk.rejected_frames

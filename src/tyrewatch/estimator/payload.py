@@ -43,12 +43,12 @@ from typing import Any
 from tyrewatch.estimator.dynamics import G
 
 #: Adopt the bellows' trailer when its mass is further than this share from the params'
-#: (``ADOPT_MASS_SHARE_ROUGH`` while ``Plausibility.rough_road``) or its CoG further than
-#: ``ADOPT_COG_SHARE`` of L (the king pin to the axle group). Fault-free with the right
-#: config, from 1 to 2 s of bellow data: the mass within 0.02 % on the smooth roads and
-#: −1.2 to +1.3 % on the B/C road (with the dampers' jacking taken off the bellows' loads
-#: there, plausibility; +1.5 to +5.5 % without), the CoG within 0.045 m (0.6 % of L). The
-#: rough road's threshold is the one set while the weighing read heavy there.
+#: (``ADOPT_MASS_SHARE_ROUGH`` while ``Plausibility.rough_road``, unless the dampers'
+#: jacking is taken off every group's load: ``Plausibility.jacking_corrected``) or its CoG
+#: further than ``ADOPT_COG_SHARE`` of L (the king pin to the axle group). Fault-free with
+#: the right config, from 1 to 2 s of bellow data: the mass within 0.02 % on the smooth
+#: roads and −1.2 to +1.3 % on the B/C road with the jacking taken off (+1.5 to +5.5 %
+#: without: a config without the [[axle]] damper keys), the CoG within 0.045 m (0.6 % of L).
 ADOPT_MASS_SHARE = 0.05
 ADOPT_MASS_SHARE_ROUGH = 0.08
 ADOPT_COG_SHARE = 0.02
@@ -128,7 +128,7 @@ def implausible(load: TrailerLoad, rp: Any, trailer_axles_mass: float) -> str | 
 
 def differs(load: TrailerLoad, rp: Any, rough: bool = False) -> bool:
     """Whether the weighed trailer is far enough from ``rp``'s to be adopted (``rough``:
-    weighed on a rough road)."""
+    weighed on a rough road with the bellows' loads carrying the dampers' jacking)."""
     share = ADOPT_MASS_SHARE_ROUGH if rough else ADOPT_MASS_SHARE
     return (abs(load.mass / rp.m2 - 1.0) > share
             or abs(load.hitch_to_cog - rp.lft) > ADOPT_COG_SHARE * (rp.lft + rp.lrt))

@@ -319,6 +319,9 @@ class Plausibility:
             tuple((2 * i, 2 * i + 1, gains[i]) for i in idx if gains[i] != 0.0)
             for idx, static in zip(groups, static_loads, strict=True) if idx and static > 0)
         self._jacks = any(self._jack_terms)
+        #: Every group's load has its jacking taken off (each has an axle with the damper
+        #: keys): on a rough road the bellows then weigh as on a smooth one (payload.py).
+        self.jacking_corrected = bool(self._jack_terms) and all(self._jack_terms)
         self._bellow_names = tuple(f"bellow_{k}" for k in range(2 * len(axles)))
         self._bellow_area = tuple(a.bellow_area * 1000.0 for a in axles for _ in (0, 1))
         # Per bellow: [last value (kPa), its time, mean |Ḟs| (N/s), samples in the mean].
