@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import can
+import jsonschema
 import numpy as np
 import pytest
 from mcap.reader import make_reader
@@ -278,6 +279,16 @@ def test_a_noisy_bellow_is_an_erratic_input_not_a_rough_road(drive: Path, work: 
     # The noisy axle's own roughness did pass the gate (the summary's line was for it).
     assert max(d["bellow_roughness_trailer2"] for d in diagnostics) > 6.0
     assert all(d["rough_road"] == 0.0 for d in diagnostics)
+    # /estimate/status names it while the checks hold it (as DM1 does), valid to its schema.
+    with open(work / "noisy-bellow.mcap", "rb") as f:
+        reader = make_reader(f)
+        status = [(m.log_time / 1e9 - t0, json.loads(m.data), schema)
+                  for schema, _, m in reader.iter_messages(topics=["/estimate/status"])]
+    for _, body, schema in status:
+        jsonschema.validate(body, json.loads(schema.data))
+    named = [t for t, body, _ in status if body["erratic"] == ["TRLR_SUSP1.Axle2LeftBellowPressure"]]
+    assert all(body["erratic"] == [] for t, body, _ in status if t < 2.0 or t > 7.5)
+    assert named and 2.0 < min(named) < 2.5 and 6.0 < max(named) < 7.5, (min(named), max(named))
 
 
 def test_summary_counts_rejections_stale_time_and_sent_frames(drive: Path, work: Path, reference: Replay):

@@ -127,6 +127,9 @@ STATUS_SCHEMA = {
         "stale_inputs": {"type": "integer", "minimum": 0, "maximum": (1 << len(STALE_GROUPS)) - 1,
                          "description": "TFE_STATUS bit field, bit 0 VDC2 ... bit 9 TRLR_SUSP2"},
         "stale": {"type": "array", "items": {"type": "string", "enum": list(STALE_GROUPS)}},
+        "erratic": {"type": "array", "items": {"type": "string"},
+                    "description": "GROUP.Signal of the inputs the plausibility checks find wrong "
+                                   "(DM1's FMI 2); absent in logs before 2026-12-25"},
         "missed_deadlines": {"type": "integer", "minimum": 0,
                              "description": "count since start (TFE_STATUS saturates it at 255)"},
         "sequence": {"type": "integer", "minimum": 0, "maximum": 15,

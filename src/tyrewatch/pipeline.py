@@ -242,6 +242,8 @@ class Pipeline:
             "rollover": ROLLOVER_WARNINGS[int(e.rollover)],
             "stale_inputs": int(e.stale),
             "stale": [g for g, bit in STALE_BIT.items() if e.stale >> bit & 1],
+            # Inputs that arrive and are wrong: why the state is what it is when no group is stale.
+            "erratic": [f"{g}.{sig}" for g, sig in sorted(self.erratic_inputs())],
             "missed_deadlines": int(missed),
             "sequence": self._sequence,
         }
