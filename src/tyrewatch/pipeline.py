@@ -182,6 +182,11 @@ class Pipeline:
         now (for DM1's FMI 2)."""
         return self.estimator.checks.erratic
 
+    def erratic_names(self) -> list[str]:
+        """``erratic_inputs`` as "GROUP.Signal", sorted: how the log, the summary and the
+        monitor name them."""
+        return [f"{g}.{sig}" for g, sig in sorted(self.estimator.checks.erratic)]
+
     def recent_errors(self, t_ns: int, window_ns: int = 1_000_000_000) -> dict[str, list[str]]:
         """Input group → the signals that arrived with the J1939 error indicator within
         ``window_ns`` before ``t_ns`` (for DM1's FMI 19)."""
@@ -243,7 +248,7 @@ class Pipeline:
             "stale_inputs": int(e.stale),
             "stale": [g for g, bit in STALE_BIT.items() if e.stale >> bit & 1],
             # Inputs that arrive and are wrong: why the state is what it is when no group is stale.
-            "erratic": [f"{g}.{sig}" for g, sig in sorted(self.erratic_inputs())],
+            "erratic": self.erratic_names(),
             "missed_deadlines": int(missed),
             "sequence": self._sequence,
         }

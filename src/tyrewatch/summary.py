@@ -56,7 +56,7 @@ class Summary:
         self.states: Counter[State] = Counter()
         self.stale_cycles: dict[str, int] = dict.fromkeys(STALE_BIT, 0)
         # Cycles each input was found wrong by the plausibility checks (DM1's FMI 2).
-        self.erratic_cycles: Counter[tuple[str, str]] = Counter()
+        self.erratic_cycles: Counter[str] = Counter()
         self.peaks: dict[str, Peak] = {}
         # Per axle, cycles with its bellows' roughness above the rough-road gate.
         self.rough_cycles: dict[str, int] = dict.fromkeys(ROUGHNESS_NAMES, 0)
@@ -67,11 +67,11 @@ class Summary:
         self._trailer_state = -1
         self._trailer_adoptions = 0.0
 
-    def add(self, t_ns: int, estimate: Estimate, erratic: Iterable[tuple[str, str]] = ()) -> None:
-        """One estimator cycle at ``t_ns``; ``erratic``: the inputs (group, DBC signal) the
-        plausibility checks find wrong in it (``Pipeline.erratic_inputs``)."""
-        for key in erratic:
-            self.erratic_cycles[key] += 1
+    def add(self, t_ns: int, estimate: Estimate, erratic: Iterable[str] = ()) -> None:
+        """One estimator cycle at ``t_ns``; ``erratic``: the inputs ("GROUP.Signal") the
+        plausibility checks find wrong in it (``Pipeline.erratic_names``)."""
+        for name in erratic:
+            self.erratic_cycles[name] += 1
         if self.first_ns is None:
             self.first_ns = t_ns
         self.last_ns = t_ns
@@ -156,8 +156,8 @@ class Summary:
             for i in range(0, len(found), _ERRATIC_PER_LINE):
                 label = "erratic s(%)" if i == 0 else ""
                 out.append(f"  {label:<12} " + "  ".join(
-                    f"{g}.{sig} {c * self.period_ns / 1e9:.2f} ({100 * self.fraction(c):.1f})"
-                    for (g, sig), c in found[i:i + _ERRATIC_PER_LINE]))
+                    f"{name} {c * self.period_ns / 1e9:.2f} ({100 * self.fraction(c):.1f})"
+                    for name, c in found[i:i + _ERRATIC_PER_LINE]))
         rough = {n.removeprefix("bellow_roughness_"): c for n, c in self.rough_cycles.items() if c}
         if rough:
             # The wheel loads there miss the axles' hop, which no bellow pressure contains.

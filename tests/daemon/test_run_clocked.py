@@ -22,6 +22,7 @@ from helpers.notifier import RecordingNotifier
 from tyrewatch import faults
 from tyrewatch.config import load_config
 from tyrewatch.daemon.node import Daemon, Hooks
+from tyrewatch.diag.dm1 import decode_dm1
 from tyrewatch.j1939.address_claim import Name
 from tyrewatch.j1939.codec import STATES, database, parse_id
 from tyrewatch.mcaplog import EstimateLog, ReadStats, iter_frames, iter_messages
@@ -267,8 +268,7 @@ def test_dm1_each_second_names_the_missing_brake_pressures(drive, tmp_path: Path
 
 def dm1_dtcs(sent: list[tuple[int, can.Message]]) -> list[tuple[int, set[tuple[int, int]]]]:
     """(time, {(SPN, FMI)}) of each DM1 on the bus: a single frame, or a BAM's packets
-    joined (J1939-21). A DTC is SPN bits 0-15 in bytes 1-2, bits 16-18 in the top of byte
-    3 with the FMI below (J1939-73); SPN 0 FMI 0 is "none"."""
+    joined (J1939-21), read by the receive side ``tyrewatch diag`` uses (diag/dm1.py)."""
     out, bam = [], None
     for t, m in sent:
         pgn = parse_id(m.arbitration_id).pgn
@@ -281,9 +281,8 @@ def dm1_dtcs(sent: list[tuple[int, can.Message]]) -> list[tuple[int, set[tuple[i
             if len(bam[2]) >= bam[1]:
                 out.append((bam[0], bytes(bam[2][: bam[1]])))
                 bam = None
-    return [(t, {(d[0] | d[1] << 8 | (d[2] >> 5) << 16, d[2] & 0x1F)
-                 for d in (p[i:i + 4] for i in range(2, len(p) - 3, 4)) if d[:3] != bytes(3)})
-            for t, p in out]
+    decoded = [(t, decode_dm1(p)) for t, p in out]
+    return [(t, {(d.spn, d.fmi) for d in m.dtcs}) for t, m in decoded if m is not None]
 
 
 def test_dm1_names_an_input_the_plausibility_checks_find_erratic(drive, tmp_path: Path) -> None:

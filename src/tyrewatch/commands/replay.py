@@ -164,7 +164,7 @@ def _estimate(args: argparse.Namespace, config: Config, source: LogSource,
         pipeline = replay_pipeline(config, log)
         summary = Summary(pipeline.period_ns)
         for t_ns, estimate in replay_frames(inputs(), pipeline):
-            summary.add(t_ns, estimate, pipeline.erratic_inputs())
+            summary.add(t_ns, estimate, pipeline.erratic_names())
             if csv is not None:
                 csv.row(t_ns, estimate)
     except BaseException:

@@ -152,7 +152,7 @@ class MonitorState:
             estimates = tuple((n, _finite(e.values.get(n))) for n in OUTPUT_NAMES)
             state, rollover = STATES[int(e.state)], ROLLOVER_WARNINGS[int(e.rollover)]
         elapsed = t - self._first if t is not None and self._first is not None else 0.0
-        erratic = tuple(f"{g}.{sig}" for g, sig in sorted(p.erratic_inputs()))
+        erratic = tuple(p.erratic_names())
         return Snapshot(self.source, t, max(elapsed, 0.0), state, rollover,
                         tuple(g for g, bit in STALE_BIT.items() if stale_bits >> bit & 1), tuple(lines),
                         estimates, tuple(others), p.frames_received, p.cycles, note,
